@@ -1,0 +1,356 @@
+"""Frozen, validated configuration of the backup controller; YAML in and out.
+
+Every field carries its unit in its name. Defaults are the paper's values (SPEC.md,
+"Parameters used in the paper"). Every dataclass validates itself in ``__post_init__``
+and raises ``ValueError`` naming the field, the value and what is allowed, so a bad value
+is refused where it enters and deeper layers can trust their inputs.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import enum
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+__all__ = [
+    "ModelConfig",
+    "WeightsConfig",
+    "InputLimits",
+    "SafetyConfig",
+    "OuterMethod",
+    "SolverConfig",
+    "ControllerConfig",
+    "load_config",
+    "save_config",
+]
+
+
+def _finite_float(owner: str, name: str, value: Any) -> float:
+    try:
+        out = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{owner}.{name} must be a number, got {value!r}") from None
+    if not math.isfinite(out):
+        raise ValueError(f"{owner}.{name} must be finite, got {value!r}")
+    return out
+
+
+def _positive(owner: str, name: str, value: Any, *, allow_zero: bool = False) -> float:
+    out = _finite_float(owner, name, value)
+    if out < 0 or (out == 0 and not allow_zero):
+        bound = ">= 0" if allow_zero else "> 0"
+        raise ValueError(f"{owner}.{name} must be {bound}, got {value!r}")
+    return out
+
+
+def _int_at_least(owner: str, name: str, value: Any, low: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+        if isinstance(value, float) and value.is_integer():
+            value = int(value)
+        else:
+            raise ValueError(f"{owner}.{name} must be an integer, got {value!r}")
+    if value < low:
+        raise ValueError(f"{owner}.{name} must be >= {low}, got {value!r}")
+    return int(value)
+
+
+def _vector(owner: str, name: str, value: Any, size: int) -> tuple[float, ...]:
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"{owner}.{name} must be {size} numbers, got {value!r}") from None
+    if arr.shape == ():
+        arr = np.full(size, float(arr))
+    if arr.shape != (size,):
+        raise ValueError(f"{owner}.{name} must have shape ({size},), got shape {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{owner}.{name} must be finite, got {arr.tolist()}")
+    return tuple(float(x) for x in arr)
+
+
+def _psd_matrix(owner: str, name: str, value: Any, size: int) -> tuple[tuple[float, ...], ...]:
+    """A weight given as a diagonal (size,) or a full (size, size) matrix -> symmetric PSD tuple."""
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"{owner}.{name} must be a diagonal or a matrix, got {value!r}") from None
+    if arr.shape == (size,):
+        arr = np.diag(arr)
+    if arr.shape != (size, size):
+        raise ValueError(
+            f"{owner}.{name} must be a diagonal of shape ({size},) or a matrix of shape "
+            f"({size}, {size}), got shape {arr.shape}"
+        )
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{owner}.{name} must be finite, got {arr.tolist()}")
+    if not np.allclose(arr, arr.T, rtol=0.0, atol=1e-12 * max(1.0, np.abs(arr).max())):
+        raise ValueError(f"{owner}.{name} must be symmetric, got {arr.tolist()}")
+    eig_min = float(np.linalg.eigvalsh(arr).min())
+    if eig_min < -1e-12 * max(1.0, np.abs(arr).max()):
+        raise ValueError(
+            f"{owner}.{name} must be positive semidefinite, got {arr.tolist()} "
+            f"(smallest eigenvalue {eig_min:.3g})"
+        )
+    return tuple(tuple(float(x) for x in row) for row in arr)
+
+
+@dataclass(frozen=True)
+class ModelConfig:
+    """First-order velocity model  v' = (K_v u - v) / tau_v, discretised with forward Euler.
+
+    velocity_gain: K_v, dimensionless. time_constant_s: tau_v in s. sample_time_s: T_s in s,
+    which is also the controller's period and the prediction step.
+    """
+
+    velocity_gain: float = 1.0
+    time_constant_s: float = 0.5
+    sample_time_s: float = 0.1
+
+    def __post_init__(self) -> None:
+        o = "model"
+        object.__setattr__(self, "velocity_gain", _positive(o, "velocity_gain", self.velocity_gain))
+        object.__setattr__(self, "time_constant_s", _positive(o, "time_constant_s", self.time_constant_s))
+        object.__setattr__(self, "sample_time_s", _positive(o, "sample_time_s", self.sample_time_s))
+        if self.sample_time_s > self.time_constant_s:
+            # Forward Euler of v' = -v/tau is stable only for T_s < 2 tau and monotone
+            # (no sign flip of v in one step) only for T_s <= tau.
+            raise ValueError(
+                f"model.sample_time_s ({self.sample_time_s}) must be <= model.time_constant_s "
+                f"({self.time_constant_s}): forward Euler overshoots beyond it"
+            )
+
+
+@dataclass(frozen=True)
+class WeightsConfig:
+    """Cost weights (paper eq. 3), each a diagonal or a full symmetric PSD matrix.
+
+    state: Q_x over [p (m), v (m/s)], 6x6. input: Q_u over u - u_ref (m/s), 3x3.
+    input_rate: Q_du over u_j - u_{j-1} (m/s), 3x3. Stored as tuples of rows.
+    """
+
+    state: Any = (2.0, 2.0, 2.0, 8.0, 8.0, 8.0)
+    input: Any = (1.0, 1.0, 1.0)
+    input_rate: Any = (20.0, 20.0, 20.0)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "state", _psd_matrix("weights", "state", self.state, 6))
+        object.__setattr__(self, "input", _psd_matrix("weights", "input", self.input, 3))
+        object.__setattr__(self, "input_rate", _psd_matrix("weights", "input_rate", self.input_rate, 3))
+
+    @property
+    def state_matrix(self) -> np.ndarray:
+        """Q_x, shape (6, 6)."""
+        return np.array(self.state, dtype=float)
+
+    @property
+    def input_matrix(self) -> np.ndarray:
+        """Q_u, shape (3, 3)."""
+        return np.array(self.input, dtype=float)
+
+    @property
+    def input_rate_matrix(self) -> np.ndarray:
+        """Q_du, shape (3, 3)."""
+        return np.array(self.input_rate, dtype=float)
+
+
+@dataclass(frozen=True)
+class InputLimits:
+    """Box on the velocity reference u (m/s), per axis x, y, z of the local frame."""
+
+    lower_mps: Any = (-1.0, -1.0, -1.0)
+    upper_mps: Any = (1.0, 1.0, 1.0)
+
+    def __post_init__(self) -> None:
+        lo = _vector("limits", "lower_mps", self.lower_mps, 3)
+        hi = _vector("limits", "upper_mps", self.upper_mps, 3)
+        for axis, (a, b) in enumerate(zip(lo, hi)):
+            if a > b:
+                raise ValueError(
+                    f"limits.lower_mps[{axis}] ({a}) must be <= limits.upper_mps[{axis}] ({b})"
+                )
+            if not (a <= 0.0 <= b):
+                # The fallback (stop / hover) commands u = 0; it must be admissible.
+                raise ValueError(
+                    f"limits must contain 0 on every axis (the stop command), got "
+                    f"lower_mps[{axis}]={a}, upper_mps[{axis}]={b}"
+                )
+        object.__setattr__(self, "lower_mps", lo)
+        object.__setattr__(self, "upper_mps", hi)
+
+    @property
+    def lower(self) -> np.ndarray:
+        return np.array(self.lower_mps, dtype=float)
+
+    @property
+    def upper(self) -> np.ndarray:
+        return np.array(self.upper_mps, dtype=float)
+
+
+@dataclass(frozen=True)
+class SafetyConfig:
+    """Safety distance d_s (m) kept, in the horizontal plane, from every cloud point."""
+
+    distance_m: float = 0.7
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "distance_m", _positive("safety", "distance_m", self.distance_m))
+
+
+class OuterMethod(str, enum.Enum):
+    """Outer loop handling the safety constraints."""
+
+    PENALTY = "penalty"  # quadratic penalty, weight grows by a factor (OpEn's penalty method)
+    ALM = "alm"  # augmented Lagrangian with per-pair multipliers on  d_s^2 - |p - o|^2 <= 0
+
+
+@dataclass(frozen=True)
+class SolverConfig:
+    """PANOC (inner) inside a penalty or augmented-Lagrangian method (outer).
+
+    tolerance: inner stop on the fixed-point residual  |u - T_gamma(u)|_inf / gamma, in units
+      of the cost gradient. constraint_tolerance_m: the outer loop stops when no predicted
+      position is closer than d_s - this to any point. lbfgs_memory: pairs kept by L-BFGS.
+    max_inner_iterations / max_outer_iterations: caps. initial_penalty, penalty_update_factor:
+      c_0 and the factor c grows by at each outer iteration. time_budget_s: wall-clock budget
+      of one solve (checked between outer iterations and bounding the inner iteration count).
+    """
+
+    method: OuterMethod = OuterMethod.PENALTY
+    tolerance: float = 1e-3
+    constraint_tolerance_m: float = 1e-3
+    lbfgs_memory: int = 10
+    max_inner_iterations: int = 300
+    max_outer_iterations: int = 8
+    initial_penalty: float = 100.0
+    penalty_update_factor: float = 10.0
+    max_penalty: float = 1e9
+    time_budget_s: float = 0.05
+
+    def __post_init__(self) -> None:
+        o = "solver"
+        try:
+            method = OuterMethod(self.method)
+        except ValueError:
+            allowed = ", ".join(m.value for m in OuterMethod)
+            raise ValueError(f"solver.method must be one of {allowed}, got {self.method!r}") from None
+        object.__setattr__(self, "method", method)
+        object.__setattr__(self, "tolerance", _positive(o, "tolerance", self.tolerance))
+        object.__setattr__(
+            self, "constraint_tolerance_m", _positive(o, "constraint_tolerance_m", self.constraint_tolerance_m)
+        )
+        object.__setattr__(self, "lbfgs_memory", _int_at_least(o, "lbfgs_memory", self.lbfgs_memory, 0))
+        object.__setattr__(
+            self, "max_inner_iterations", _int_at_least(o, "max_inner_iterations", self.max_inner_iterations, 1)
+        )
+        object.__setattr__(
+            self, "max_outer_iterations", _int_at_least(o, "max_outer_iterations", self.max_outer_iterations, 1)
+        )
+        object.__setattr__(self, "initial_penalty", _positive(o, "initial_penalty", self.initial_penalty))
+        factor = _positive(o, "penalty_update_factor", self.penalty_update_factor)
+        if factor < 1.0:
+            raise ValueError(f"solver.penalty_update_factor must be >= 1, got {self.penalty_update_factor!r}")
+        object.__setattr__(self, "penalty_update_factor", factor)
+        max_pen = _positive(o, "max_penalty", self.max_penalty)
+        if max_pen < self.initial_penalty:
+            raise ValueError(
+                f"solver.max_penalty ({max_pen}) must be >= solver.initial_penalty ({self.initial_penalty})"
+            )
+        object.__setattr__(self, "max_penalty", max_pen)
+        object.__setattr__(self, "time_budget_s", _positive(o, "time_budget_s", self.time_budget_s))
+
+
+@dataclass(frozen=True)
+class ControllerConfig:
+    """Everything the backup controller needs.
+
+    horizon_steps: N, the number of inputs u_0..u_{N-1}; the prediction covers
+    N * sample_time_s seconds. Default 20 (2 s at 0.1 s), see docs/design.md.
+    """
+
+    model: ModelConfig = field(default_factory=ModelConfig)
+    weights: WeightsConfig = field(default_factory=WeightsConfig)
+    limits: InputLimits = field(default_factory=InputLimits)
+    safety: SafetyConfig = field(default_factory=SafetyConfig)
+    solver: SolverConfig = field(default_factory=SolverConfig)
+    horizon_steps: int = 20
+
+    def __post_init__(self) -> None:
+        for name, cls in (
+            ("model", ModelConfig),
+            ("weights", WeightsConfig),
+            ("limits", InputLimits),
+            ("safety", SafetyConfig),
+            ("solver", SolverConfig),
+        ):
+            value = getattr(self, name)
+            if isinstance(value, dict):
+                object.__setattr__(self, name, _from_dict(cls, value, name))
+            elif not isinstance(value, cls):
+                raise ValueError(f"{name} must be a {cls.__name__} or a mapping, got {value!r}")
+        object.__setattr__(self, "horizon_steps", _int_at_least("controller", "horizon_steps", self.horizon_steps, 2))
+
+    def replace(self, **changes: Any) -> "ControllerConfig":
+        """A copy with some top-level fields replaced (validated again)."""
+        return dataclasses.replace(self, **changes)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain-data form (lists, floats, strings), the YAML schema."""
+        return _to_plain(self)
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> "ControllerConfig":
+        """Build from the plain-data form; unknown keys are refused by name."""
+        return _from_dict(cls, data, "config")
+
+
+def _to_plain(obj: Any) -> Any:
+    if dataclasses.is_dataclass(obj):
+        return {f.name: _to_plain(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
+    if isinstance(obj, enum.Enum):
+        return obj.value
+    if isinstance(obj, tuple):
+        return [_to_plain(x) for x in obj]
+    return obj
+
+
+def _from_dict(cls: type, data: Any, where: str) -> Any:
+    if not isinstance(data, dict):
+        raise ValueError(f"{where} must be a mapping, got {data!r}")
+    names = {f.name for f in dataclasses.fields(cls)}
+    unknown = sorted(set(data) - names)
+    if unknown:
+        raise ValueError(f"{where}: unknown key(s) {unknown}; allowed: {sorted(names)}")
+    return cls(**data)
+
+
+def load_config(path: str | Path) -> ControllerConfig:
+    """Read a ControllerConfig from YAML; missing keys take the defaults.
+
+    Raises ValueError naming the file on unreadable YAML or invalid values.
+    """
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise ValueError(f"{path}: cannot read config ({exc.strerror})") from None
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        raise ValueError(f"{path}: not valid YAML ({exc})") from None
+    if data is None:
+        data = {}
+    try:
+        return ControllerConfig.from_dict(data)
+    except ValueError as exc:
+        raise ValueError(f"{path}: {exc}") from None
+
+
+def save_config(config: ControllerConfig, path: str | Path) -> None:
+    """Write a ControllerConfig as YAML (round-trips through load_config)."""
+    Path(path).write_text(yaml.safe_dump(config.to_dict(), sort_keys=False))
