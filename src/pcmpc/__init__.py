@@ -1,3 +1,50 @@
-"""pcmpc: point-cloud NMPC backup controller (PANOC inside a penalty method)."""
+"""pcmpc: point-cloud NMPC backup controller (PANOC inside a penalty method).
+
+Public API::
+
+    from pcmpc import BackupController, ControllerConfig, Waypoint, LaserScan
+    ctrl = BackupController(ControllerConfig())
+    cmd = ctrl.step(velocity_mps=v, waypoint=Waypoint([0, 5, 2]), cloud=points_xy, position_m=p)
+    send(cmd.velocity_mps)
+"""
+
+from .cloud import LaserScan, as_cloud, scan_to_points
+from .config import (
+    ControllerConfig,
+    InputLimits,
+    ModelConfig,
+    OuterMethod,
+    SafetyConfig,
+    SolverConfig,
+    WeightsConfig,
+    load_config,
+    save_config,
+)
+from .controller import BackupController, Command, CommandStatus, Waypoint
+from .problem import Problem
+from .solver import PanocSolver, SolveResult, SolveStatus
 
 __version__ = "0.1.0"
+
+__all__ = [
+    "BackupController",
+    "Command",
+    "CommandStatus",
+    "ControllerConfig",
+    "InputLimits",
+    "LaserScan",
+    "ModelConfig",
+    "OuterMethod",
+    "PanocSolver",
+    "Problem",
+    "SafetyConfig",
+    "SolveResult",
+    "SolveStatus",
+    "SolverConfig",
+    "WeightsConfig",
+    "Waypoint",
+    "as_cloud",
+    "load_config",
+    "save_config",
+    "scan_to_points",
+]

@@ -1,0 +1,357 @@
+"""The single-shooting optimal control problem (SPEC.md, paper eq. 3-7) and its compiled
+cost / gradient kernels.
+
+Decision variable: the input sequence u = (u_0, ..., u_{N-1}), shape (N, 3), m/s, stored
+flat (3N,) row-major in the kernels. States are eliminated through the model.
+
+Cost (indexing written down, see docs/design.md):
+
+    f(u) = sum_{j=1..N}   (x_j - x_ref)^T Q_x (x_j - x_ref)
+         + sum_{j=0..N-1} (u_j - u_ref)^T Q_u (u_j - u_ref)
+         + sum_{j=0..N-1} (u_j - u_{j-1})^T Q_du (u_j - u_{j-1}),   u_{-1} = last applied input.
+
+x_0 does not depend on u and u_N moves no predicted state, so both are dropped (the
+paper's sum over j = 0..N differs from this by a constant and by a term in u_N only).
+
+Safety constraints, for every constrained step j in [2, N] and every cloud point o_i:
+
+    g_ji(u) = d_s^2 - |p_j(u) - o_i|^2 <= 0          (horizontal plane only)
+
+p_1 = T_s v_0 is fixed by the current velocity (forward Euler), so j = 1 cannot be
+influenced and is excluded; its value is reported by ``initial_step_violation_m``.
+
+The penalty / augmented-Lagrangian term added to f is, for each pair,
+
+    (1 / 2c) * max(0, c * g_ji + y_ji)^2
+
+with y = 0 for the pure penalty method; this equals (c/2) * max(0, g)^2 = (c/2) h^2 with
+the paper's h = max(0, d_s^2 - |p - o|^2). It is C^1 with a piecewise-smooth gradient.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numba as nb
+import numpy as np
+
+from .config import ControllerConfig
+
+__all__ = [
+    "Problem",
+    "reach_radii",
+    "cost_grad_kernel",
+    "rollout_kernel",
+    "min_distance_sq_kernel",
+    "alm_update_kernel",
+    "FIRST_CONSTRAINED_STEP",
+]
+
+#: first horizon step j (1-based, p_j) whose position depends on the inputs
+FIRST_CONSTRAINED_STEP = 2
+
+
+@nb.njit(cache=True, nogil=True)
+def rollout_kernel(u, v0, dyn, P, V):  # pragma: no cover - compiled
+    """Forward Euler rollout. u (3N,) flat; v0 (3,); dyn = [T_s, alpha, K_v];
+    P, V (N+1, 3) outputs (P[0] = 0, V[0] = v0)."""
+    n = u.shape[0] // 3
+    t = dyn[0]
+    a = dyn[1]
+    kv = dyn[2]
+    for ax in range(3):
+        P[0, ax] = 0.0
+        V[0, ax] = v0[ax]
+    for k in range(n):
+        for ax in range(3):
+            P[k + 1, ax] = P[k, ax] + t * V[k, ax]
+            V[k + 1, ax] = V[k, ax] + a * (kv * u[3 * k + ax] - V[k, ax])
+
+
+@nb.njit(cache=True, nogil=True)
+def cost_grad_kernel(u, v0, xref, uref, uprev, qx, qu, qdu, dyn, cloud, counts, d2, c, y, use_y, grad, P, V, LP, LV):  # pragma: no cover
+    """Cost, penalty and gradient in one pass, allocation-free.
+
+    u (3N,), v0 (3,), xref (6,), uref (3,), uprev (3,); qx (6,6), qu (3,3), qdu (3,3);
+    dyn = [T_s, alpha, K_v]; cloud (M, 2) sorted by range; counts (N+1,) int64: step j
+    only looks at cloud[:counts[j]] (the points its reachable disc can come within d_s
+    of, see Problem.build); d2 = d_s^2; c = penalty weight; y (N+1, M)
+    multipliers (read only when use_y); grad (3N,) output; P, V, LP, LV (N+1, 3) work.
+    Returns (f, penalty_term, min_r2): the cost f(u), the penalty/ALM term, and the
+    smallest squared horizontal distance over constrained pairs (inf if no points).
+    """
+    n = u.shape[0] // 3
+    t = dyn[0]
+    a = dyn[1]
+    kv = dyn[2]
+    rollout_kernel(u, v0, dyn, P, V)
+    f = 0.0
+    for ax in range(3):
+        LP[0, ax] = 0.0
+        LV[0, ax] = 0.0
+    # State cost and its gradient w.r.t. x_j (stored in LP, LV).
+    for j in range(1, n + 1):
+        e0 = P[j, 0] - xref[0]
+        e1 = P[j, 1] - xref[1]
+        e2 = P[j, 2] - xref[2]
+        e3 = V[j, 0] - xref[3]
+        e4 = V[j, 1] - xref[4]
+        e5 = V[j, 2] - xref[5]
+        for r in range(6):
+            q = qx[r, 0] * e0 + qx[r, 1] * e1 + qx[r, 2] * e2 + qx[r, 3] * e3 + qx[r, 4] * e4 + qx[r, 5] * e5
+            er = e0 if r == 0 else e1 if r == 1 else e2 if r == 2 else e3 if r == 3 else e4 if r == 4 else e5
+            f += er * q
+            if r < 3:
+                LP[j, r] = 2.0 * q
+            else:
+                LV[j, r - 3] = 2.0 * q
+    # Safety penalty over every constrained step and every point.
+    pen = 0.0
+    min_r2 = np.inf
+    inv2c = 0.5 / c
+    for j in range(2, n + 1):
+        px = P[j, 0]
+        py = P[j, 1]
+        gx = 0.0
+        gy = 0.0
+        for i in range(counts[j]):
+            dx = px - cloud[i, 0]
+            dy = py - cloud[i, 1]
+            r2 = dx * dx + dy * dy
+            if r2 < min_r2:
+                min_r2 = r2
+            if use_y:
+                w = c * (d2 - r2) + y[j, i]
+            else:
+                w = c * (d2 - r2)
+            if w > 0.0:
+                pen += w * w * inv2c
+                gx -= 2.0 * w * dx
+                gy -= 2.0 * w * dy
+        LP[j, 0] += gx
+        LP[j, 1] += gy
+    # Adjoint sweep: lambda_k = dl/dx_k + A^T lambda_{k+1}; dJ/du_k = B^T lambda_{k+1}.
+    for k in range(n - 1, 0, -1):
+        for ax in range(3):
+            LV[k, ax] += t * LP[k + 1, ax] + (1.0 - a) * LV[k + 1, ax]
+            LP[k, ax] += LP[k + 1, ax]
+    akv = a * kv
+    for k in range(n):
+        for ax in range(3):
+            grad[3 * k + ax] = akv * LV[k + 1, ax]
+    # Input and input-rate costs.
+    for k in range(n):
+        b = 3 * k
+        du0 = u[b] - uref[0]
+        du1 = u[b + 1] - uref[1]
+        du2 = u[b + 2] - uref[2]
+        if k == 0:
+            r0 = u[0] - uprev[0]
+            r1 = u[1] - uprev[1]
+            r2_ = u[2] - uprev[2]
+        else:
+            r0 = u[b] - u[b - 3]
+            r1 = u[b + 1] - u[b - 2]
+            r2_ = u[b + 2] - u[b - 1]
+        for r in range(3):
+            qa = qu[r, 0] * du0 + qu[r, 1] * du1 + qu[r, 2] * du2
+            qb = qdu[r, 0] * r0 + qdu[r, 1] * r1 + qdu[r, 2] * r2_
+            dr = du0 if r == 0 else du1 if r == 1 else du2
+            rr = r0 if r == 0 else r1 if r == 1 else r2_
+            f += dr * qa + rr * qb
+            grad[b + r] += 2.0 * qa + 2.0 * qb
+            if k > 0:
+                grad[b - 3 + r] -= 2.0 * qb
+    return f, pen, min_r2
+
+
+@nb.njit(cache=True, nogil=True)
+def min_distance_sq_kernel(P, cloud, counts, first_step):  # pragma: no cover
+    """Smallest squared horizontal distance between P[first_step:] (rows, (N+1, 3)) and
+    cloud[:counts[j]] (M, 2) for each step j."""
+    best = np.inf
+    for j in range(first_step, P.shape[0]):
+        px = P[j, 0]
+        py = P[j, 1]
+        for i in range(counts[j]):
+            dx = px - cloud[i, 0]
+            dy = py - cloud[i, 1]
+            r2 = dx * dx + dy * dy
+            if r2 < best:
+                best = r2
+    return best
+
+
+@nb.njit(cache=True, nogil=True)
+def alm_update_kernel(P, cloud, counts, d2, c, y, first_step):  # pragma: no cover
+    """Multiplier update y_ji <- max(0, y_ji + c g_ji) for the ALM outer loop."""
+    for j in range(first_step, P.shape[0]):
+        px = P[j, 0]
+        py = P[j, 1]
+        for i in range(counts[j]):
+            dx = px - cloud[i, 0]
+            dy = py - cloud[i, 1]
+            w = y[j, i] + c * (d2 - dx * dx - dy * dy)
+            y[j, i] = w if w > 0.0 else 0.0
+
+
+def reach_radii(config: ControllerConfig, velocity_mps: np.ndarray) -> np.ndarray:
+    """Upper bound on the horizontal distance |p_j| reachable at each step, shape (N+1,), m.
+
+    With beta = 1 - alpha in [0, 1), v_k = beta^k v_0 + sum_i alpha beta^(k-1-i) K_v u_i is
+    a convex combination of v_0 and K_v u_i, so |v_k| <= beta^k |v_0| + (1 - beta^k) K_v
+    |u|_max, where |u|_max is the largest horizontal norm in the input box. Summing
+    T_s |v_k| over k < j bounds |p_j| for every admissible input sequence.
+    """
+    m = config.model
+    n = config.horizon_steps
+    beta = 1.0 - m.sample_time_s / m.time_constant_s
+    lo, hi = config.limits.lower, config.limits.upper
+    umax = float(np.hypot(max(-lo[0], hi[0]), max(-lo[1], hi[1])))
+    v0 = float(np.hypot(velocity_mps[0], velocity_mps[1]))
+    k = np.arange(n)
+    bound = beta**k * v0 + (1.0 - beta**k) * m.velocity_gain * umax
+    return np.concatenate([[0.0], np.cumsum(m.sample_time_s * bound)])
+
+
+@dataclass(frozen=True)
+class Problem:
+    """One instance of the OCP, in the local frame (origin at the vehicle).
+
+    velocity_mps: v_0, shape (3,). reference: x_ref = [p_ref (m), v_ref (m/s)], shape (6,).
+    previous_input_mps: u_{-1}, shape (3,). input_reference_mps: u_ref, shape (3,).
+    cloud_m: obstacle points sorted by range, shape (M, 2). step_counts: shape (N+1,),
+    int64; step j is checked against cloud_m[:step_counts[j]] only: every other point is
+    farther than reach_radii[j] + d_s, so no admissible input brings p_j within d_s of it
+    (an exact reduction, not an approximation).
+    Arrays are trusted (validated by the controller at the API boundary).
+    """
+
+    config: ControllerConfig
+    velocity_mps: np.ndarray
+    reference: np.ndarray
+    previous_input_mps: np.ndarray
+    input_reference_mps: np.ndarray
+    cloud_m: np.ndarray
+    step_counts: np.ndarray
+
+    @classmethod
+    def build(
+        cls,
+        config: ControllerConfig,
+        velocity_mps,
+        reference,
+        cloud_m,
+        previous_input_mps=None,
+        input_reference_mps=None,
+    ) -> "Problem":
+        """Build from array-likes: reference of shape (6,) or (3,) (zero velocity), cloud (M, 2)."""
+        f64 = lambda x: np.ascontiguousarray(np.asarray(x, dtype=float))  # noqa: E731
+        ref = f64(reference).reshape(-1)
+        if ref.shape == (3,):
+            ref = np.concatenate([ref, np.zeros(3)])
+        v0 = f64(velocity_mps).reshape(3)
+        cloud = f64(cloud_m).reshape(-1, 2) if np.size(cloud_m) else np.zeros((0, 2))
+        ranges = np.hypot(cloud[:, 0], cloud[:, 1])
+        order = np.argsort(ranges, kind="stable")
+        cloud = np.ascontiguousarray(cloud[order])
+        limit = reach_radii(config, v0) + config.safety.distance_m
+        # A tiny relative margin absorbs rounding in |o| and in the bound itself.
+        counts = np.searchsorted(ranges[order], limit * (1.0 + 1e-9) + 1e-12, side="right").astype(np.int64)
+        return cls(
+            config=config,
+            velocity_mps=v0,
+            reference=ref,
+            previous_input_mps=np.zeros(3) if previous_input_mps is None else f64(previous_input_mps).reshape(3),
+            input_reference_mps=np.zeros(3) if input_reference_mps is None else f64(input_reference_mps).reshape(3),
+            cloud_m=cloud,
+            step_counts=counts,
+        )
+
+    # ---- static data in kernel form -------------------------------------------------
+    @property
+    def horizon_steps(self) -> int:
+        return self.config.horizon_steps
+
+    @property
+    def dyn(self) -> np.ndarray:
+        m = self.config.model
+        return np.array([m.sample_time_s, m.sample_time_s / m.time_constant_s, m.velocity_gain])
+
+    @property
+    def d2(self) -> float:
+        return self.config.safety.distance_m**2
+
+    def kernel_args(self) -> tuple:
+        """(v0, xref, uref, uprev, qx, qu, qdu, dyn, cloud, counts, d2) as the kernels take them."""
+        w = self.config.weights
+        return (
+            self.velocity_mps,
+            self.reference,
+            self.input_reference_mps,
+            self.previous_input_mps,
+            np.ascontiguousarray(w.state_matrix),
+            np.ascontiguousarray(w.input_matrix),
+            np.ascontiguousarray(w.input_rate_matrix),
+            self.dyn,
+            self.cloud_m,
+            self.step_counts,
+            self.d2,
+        )
+
+    # ---- evaluation helpers (allocate; for tests, reporting, reference solvers) ------
+    def _eval(self, u: np.ndarray, penalty: float, multipliers: np.ndarray | None):
+        n = self.horizon_steps
+        u = np.ascontiguousarray(np.asarray(u, dtype=float).reshape(3 * n))
+        grad = np.zeros(3 * n)
+        work = [np.zeros((n + 1, 3)) for _ in range(4)]
+        use_y = multipliers is not None
+        y = multipliers if use_y else np.zeros((1, 1))
+        f, pen, _ = cost_grad_kernel(u, *self.kernel_args(), float(penalty), y, use_y, grad, *work)
+        return f, pen, grad.reshape(n, 3)
+
+    def cost(self, u: np.ndarray) -> float:
+        """f(u): the paper's cost (3) without safety terms."""
+        return self._eval(u, 1.0, None)[0]
+
+    def penalized(self, u: np.ndarray, penalty: float, multipliers: np.ndarray | None = None) -> tuple[float, np.ndarray]:
+        """psi(u) = f(u) + penalty/ALM term, and its gradient, shape (N, 3).
+
+        multipliers: ALM multipliers, shape (N+1, M) in the order of cloud_m, or None.
+        """
+        f, pen, g = self._eval(u, penalty, multipliers)
+        return f + pen, g
+
+    def predict(self, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Predicted local positions and velocities, each (N + 1, 3), row 0 the current state."""
+        n = self.horizon_steps
+        u = np.ascontiguousarray(np.asarray(u, dtype=float).reshape(3 * n))
+        P = np.zeros((n + 1, 3))
+        V = np.zeros((n + 1, 3))
+        rollout_kernel(u, self.velocity_mps, self.dyn, P, V)
+        return P, V
+
+    def max_violation_m(self, u: np.ndarray, cloud_m: np.ndarray | None = None) -> float:
+        """max(0, d_s - min horizontal distance) over constrained steps j >= 2, metres.
+
+        cloud_m: check against every point of another cloud (e.g. the unreduced one);
+        default: this problem's cloud.
+        """
+        P, _ = self.predict(u)
+        if cloud_m is None:
+            cloud, counts = self.cloud_m, self.step_counts
+        else:
+            cloud = np.ascontiguousarray(np.asarray(cloud_m, dtype=float).reshape(-1, 2))
+            counts = np.full(P.shape[0], cloud.shape[0], dtype=np.int64)
+        if cloud.shape[0] == 0:
+            return 0.0
+        r2 = min_distance_sq_kernel(P, cloud, counts, FIRST_CONSTRAINED_STEP)
+        return max(0.0, self.config.safety.distance_m - float(np.sqrt(r2)))
+
+    def initial_step_violation_m(self) -> float:
+        """Violation of d_s at p_1 = T_s v_0, which no input can change (metres)."""
+        if self.cloud_m.shape[0] == 0:
+            return 0.0
+        p1 = self.config.model.sample_time_s * self.velocity_mps[:2]
+        r = np.sqrt(((self.cloud_m - p1) ** 2).sum(axis=1).min())
+        return max(0.0, self.config.safety.distance_m - float(r))

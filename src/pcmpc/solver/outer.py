@@ -1,0 +1,155 @@
+"""Outer loops for the safety constraints around PANOC: penalty method and ALM.
+
+Penalty (OpEn's penalty method, the paper's solver): minimise f + (c/2) sum h^2 with PANOC,
+then, while some predicted position is closer than d_s - constraint_tolerance_m to a
+point, multiply c by penalty_update_factor and solve again from the last solution.
+
+ALM: the same inner problem with per-pair multipliers y >= 0 on g = d_s^2 - |p - o|^2 <= 0,
+y <- max(0, y + c g) after each inner solve; c grows only when the violation did not
+shrink by half, so c stays moderate and the inner problems better conditioned.
+
+The deadline is checked between inner solves, and bounds each inner solve's iteration
+count through a running estimate of the time per iteration.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+
+from ..config import OuterMethod, SolverConfig
+from ..problem import FIRST_CONSTRAINED_STEP, Problem, alm_update_kernel, cost_grad_kernel, min_distance_sq_kernel, rollout_kernel
+from .panoc import STATUS_CONVERGED, STATUS_NOT_FINITE, WORK_ROWS, panoc_kernel
+from .result import SolveResult, SolveStatus
+
+__all__ = ["PanocSolver"]
+
+
+class PanocSolver:
+    """PANOC inside a penalty or augmented-Lagrangian outer loop.
+
+    One instance owns the work arrays for a horizon of N steps and is reused across
+    control steps (allocation-free inner loop). Not thread-safe: one per controller.
+    """
+
+    def __init__(self, settings: SolverConfig, horizon_steps: int):
+        self.settings = settings
+        n = 3 * int(horizon_steps)
+        self._n = n
+        mem = max(1, settings.lbfgs_memory)
+        self._lbfgs_on = settings.lbfgs_memory > 0
+        self._W = np.zeros((WORK_ROWS, n))
+        self._S = np.zeros((mem, n))
+        self._Y = np.zeros((mem, n))
+        self._rho = np.zeros(mem)
+        self._alpha = np.zeros(mem)
+        self._P = np.zeros((n // 3 + 1, 3))
+        self._V = np.zeros((n // 3 + 1, 3))
+        self._LP = np.zeros((n // 3 + 1, 3))
+        self._LV = np.zeros((n // 3 + 1, 3))
+        self._grad = np.zeros(n)
+        self._no_y = np.zeros((1, 1))
+        self._sec_per_iter = 2e-5  # refined by measurement after every inner solve
+
+    def solve(
+        self,
+        problem: Problem,
+        warm_start: np.ndarray | None = None,
+        time_budget_s: float | None = None,
+    ) -> SolveResult:
+        """Solve the OCP from warm_start (shape (N, 3), m/s; default zeros).
+
+        time_budget_s: wall-clock budget (default settings.time_budget_s). Never raises
+        for numerical trouble: the status says what happened.
+        """
+        st = self.settings
+        t0 = time.perf_counter()
+        budget = st.time_budget_s if time_budget_s is None else float(time_budget_s)
+        deadline = t0 + budget
+        n = self._n
+        N = n // 3
+        if problem.horizon_steps != N:
+            raise ValueError(f"problem horizon {problem.horizon_steps} != solver horizon {N}")
+        lo = np.asarray(problem.config.limits.lower_mps, dtype=float)
+        hi = np.asarray(problem.config.limits.upper_mps, dtype=float)
+        u = np.zeros(n) if warm_start is None else np.array(warm_start, dtype=float).reshape(n)
+        if not np.all(np.isfinite(u)):
+            u[:] = 0.0
+        args = problem.kernel_args()
+        cloud = problem.cloud_m
+        counts = problem.step_counts
+        d_s = problem.config.safety.distance_m
+        use_alm = st.method is OuterMethod.ALM and cloud.shape[0] > 0
+        y = np.zeros((N + 1, cloud.shape[0])) if use_alm else self._no_y
+        c = st.initial_penalty
+        total_inner = 0
+        outer = 0
+        status = SolveStatus.MAX_ITERATIONS
+        residual = math.inf
+        violation = math.inf
+        prev_violation = math.inf
+        mem_rows = self._S.shape[0] if self._lbfgs_on else 0
+        S = self._S[:mem_rows] if mem_rows else self._S[:0]
+        Yb = self._Y[:mem_rows] if mem_rows else self._Y[:0]
+        while True:
+            outer += 1
+            remaining = deadline - time.perf_counter()
+            cap = st.max_inner_iterations
+            if remaining <= 0.0:
+                status = SolveStatus.DEADLINE
+                break
+            cap = int(min(cap, max(1.0, remaining / self._sec_per_iter)))
+            t_in = time.perf_counter()
+            it, residual, code = panoc_kernel(
+                u, lo, hi, *args, c, y, use_alm, st.tolerance, cap,
+                self._W, S, Yb, self._rho, self._alpha, self._P, self._V, self._LP, self._LV,
+            )
+            if it > 0:
+                # Clipped so that one slow call (JIT compilation, a preempted process)
+                # cannot starve the next solves of iterations.
+                per = min((time.perf_counter() - t_in) / (it + 2), 2e-4)
+                self._sec_per_iter = 0.7 * self._sec_per_iter + 0.3 * per
+            total_inner += it
+            if code == STATUS_NOT_FINITE or not np.all(np.isfinite(u)):
+                status = SolveStatus.NOT_FINITE
+                break
+            rollout_kernel(u, problem.velocity_mps, args[7], self._P, self._V)
+            if cloud.shape[0]:
+                r2 = min_distance_sq_kernel(self._P, cloud, counts, FIRST_CONSTRAINED_STEP)
+                violation = max(0.0, d_s - math.sqrt(r2))
+            else:
+                violation = 0.0
+            inner_ok = code == STATUS_CONVERGED
+            if violation <= st.constraint_tolerance_m:
+                status = SolveStatus.CONVERGED if inner_ok else SolveStatus.MAX_ITERATIONS
+                break
+            if outer >= st.max_outer_iterations:
+                status = SolveStatus.MAX_ITERATIONS
+                break
+            if time.perf_counter() >= deadline:
+                status = SolveStatus.DEADLINE
+                break
+            if use_alm:
+                alm_update_kernel(self._P, cloud, counts, problem.d2, c, y, FIRST_CONSTRAINED_STEP)
+                if violation > 0.5 * prev_violation:
+                    c = min(c * st.penalty_update_factor, st.max_penalty)
+            else:
+                c = min(c * st.penalty_update_factor, st.max_penalty)
+            prev_violation = violation
+        if np.all(np.isfinite(u)):
+            f, _, _ = cost_grad_kernel(u, *args, c, y, use_alm, self._grad, self._P, self._V, self._LP, self._LV)
+        else:
+            f = math.nan
+        return SolveResult(
+            inputs_mps=u.reshape(N, 3).copy(),
+            status=status,
+            inner_iterations=int(total_inner),
+            outer_iterations=int(outer),
+            solve_time_s=time.perf_counter() - t0,
+            cost=float(f),
+            max_violation_m=float(violation),
+            fixed_point_residual=float(residual),
+            penalty=float(c),
+        )

@@ -1,0 +1,119 @@
+"""Configuration: paper defaults, validation messages, YAML round trip."""
+
+import numpy as np
+import pytest
+
+from pcmpc.config import (
+    ControllerConfig,
+    InputLimits,
+    ModelConfig,
+    OuterMethod,
+    SafetyConfig,
+    SolverConfig,
+    WeightsConfig,
+    load_config,
+    save_config,
+)
+
+
+def test_defaults_are_the_papers_values():
+    cfg = ControllerConfig()
+    # SPEC.md, "Parameters used in the paper (section VI)".
+    assert np.array_equal(np.diag(cfg.weights.state_matrix), [2, 2, 2, 8, 8, 8])
+    assert np.array_equal(cfg.weights.state_matrix, np.diag([2, 2, 2, 8, 8, 8]))
+    assert np.array_equal(cfg.weights.input_matrix, np.eye(3))
+    assert np.array_equal(cfg.weights.input_rate_matrix, 20 * np.eye(3))
+    assert cfg.limits.lower_mps == (-1.0, -1.0, -1.0) and cfg.limits.upper_mps == (1.0, 1.0, 1.0)
+    assert cfg.safety.distance_m == 0.7
+    assert cfg.model == ModelConfig(velocity_gain=1.0, time_constant_s=0.5, sample_time_s=0.1)
+    # N = 20 steps of 0.1 s = 2 s of prediction.
+    assert cfg.horizon_steps * cfg.model.sample_time_s == pytest.approx(2.0)
+    assert cfg.solver.method is OuterMethod.PENALTY
+
+
+@pytest.mark.parametrize(
+    "build, field, value",
+    [
+        (lambda: ModelConfig(time_constant_s=-0.5), "model.time_constant_s", "-0.5"),
+        (lambda: ModelConfig(time_constant_s=0.0), "model.time_constant_s", "0.0"),
+        (lambda: ModelConfig(sample_time_s=float("nan")), "model.sample_time_s", "nan"),
+        (lambda: ModelConfig(velocity_gain="fast"), "model.velocity_gain", "fast"),
+        (lambda: ModelConfig(sample_time_s=0.6), "model.sample_time_s", "0.6"),
+        (lambda: InputLimits(lower_mps=(-1, 2, -1), upper_mps=(1, 1, 1)), "limits.lower_mps[1]", "2.0"),
+        (lambda: InputLimits(lower_mps=(-1, -1), upper_mps=(1, 1, 1)), "limits.lower_mps", "(2,)"),
+        (lambda: InputLimits(lower_mps=(0.5, -1, -1), upper_mps=(1, 1, 1)), "limits", "0.5"),
+        (lambda: WeightsConfig(state=(2, 2, 2, 8, 8, -8)), "weights.state", "-8"),
+        (lambda: WeightsConfig(input=[[1, 2, 0], [2, 1, 0], [0, 0, 1]]), "weights.input", "semidefinite"),
+        (lambda: WeightsConfig(input=[[1, 1, 0], [0, 1, 0], [0, 0, 1]]), "weights.input", "symmetric"),
+        (lambda: WeightsConfig(input_rate=(1, 1)), "weights.input_rate", "(2,)"),
+        (lambda: SafetyConfig(distance_m=-0.1), "safety.distance_m", "-0.1"),
+        (lambda: ControllerConfig(horizon_steps=0), "controller.horizon_steps", "0"),
+        (lambda: ControllerConfig(horizon_steps=2.5), "controller.horizon_steps", "2.5"),
+        (lambda: SolverConfig(lbfgs_memory=-1), "solver.lbfgs_memory", "-1"),
+        (lambda: SolverConfig(method="newton"), "solver.method", "newton"),
+        (lambda: SolverConfig(penalty_update_factor=0.5), "solver.penalty_update_factor", "0.5"),
+        (lambda: SolverConfig(initial_penalty=0), "solver.initial_penalty", "0"),
+        (lambda: SolverConfig(time_budget_s=float("inf")), "solver.time_budget_s", "inf"),
+        (lambda: SolverConfig(max_outer_iterations=0), "solver.max_outer_iterations", "0"),
+    ],
+)
+def test_invalid_values_name_field_and_value(build, field, value):
+    with pytest.raises(ValueError) as err:
+        build()
+    msg = str(err.value)
+    assert field in msg and value in msg, msg
+
+
+def test_full_psd_matrix_accepted_and_kept():
+    q = np.array([[2.0, 0.5, 0.0], [0.5, 1.0, 0.0], [0.0, 0.0, 1.0]])
+    w = WeightsConfig(input=q)
+    assert np.array_equal(w.input_matrix, q)
+
+
+def test_configs_are_frozen():
+    cfg = ControllerConfig()
+    with pytest.raises(Exception):
+        cfg.horizon_steps = 3  # type: ignore[misc]
+
+
+def test_yaml_round_trip(tmp_path):
+    cfg = ControllerConfig(
+        horizon_steps=30,
+        safety=SafetyConfig(distance_m=0.4),
+        solver=SolverConfig(method="alm", initial_penalty=10.0),
+        weights=WeightsConfig(state=(1, 1, 0, 4, 4, 0)),
+    )
+    path = tmp_path / "c.yaml"
+    save_config(cfg, path)
+    assert load_config(path) == cfg
+
+
+def test_yaml_partial_file_takes_defaults(tmp_path):
+    path = tmp_path / "c.yaml"
+    path.write_text("horizon_steps: 40\nsafety: {distance_m: 0.5}\n")
+    cfg = load_config(path)
+    assert cfg.horizon_steps == 40 and cfg.safety.distance_m == 0.5
+    assert cfg.model == ModelConfig()
+
+
+@pytest.mark.parametrize(
+    "text, needle",
+    [
+        ("horizon_steps: -3\n", "horizon_steps"),
+        ("safety: {distance: 0.5}\n", "unknown key"),
+        ("bogus: 1\n", "bogus"),
+        ("model: [1, 2]\n", "model must be"),
+        ("horizon_steps: [\n", "not valid YAML"),
+    ],
+)
+def test_yaml_errors_name_the_file(tmp_path, text, needle):
+    path = tmp_path / "bad.yaml"
+    path.write_text(text)
+    with pytest.raises(ValueError) as err:
+        load_config(path)
+    assert str(path) in str(err.value) and needle in str(err.value)
+
+
+def test_missing_file_is_a_clear_error(tmp_path):
+    with pytest.raises(ValueError, match="cannot read"):
+        load_config(tmp_path / "nope.yaml")
