@@ -214,7 +214,9 @@ class SolverConfig:
     """PANOC (inner) inside a penalty or augmented-Lagrangian method (outer).
 
     tolerance: inner stop on the fixed-point residual  |u - T_gamma(u)|_inf / gamma, in units
-      of the cost gradient. constraint_tolerance_m: the outer loop stops when no predicted
+      of the cost gradient, for the last inner solve. initial_tolerance: the first inner
+      solve's (a penalty that will grow needs no precise solve); each outer iteration
+      multiplies it by tolerance_update_factor, down to tolerance. constraint_tolerance_m: the outer loop stops when no predicted
       position is closer than d_s - this to any point. lbfgs_memory: pairs kept by L-BFGS.
     max_inner_iterations / max_outer_iterations: caps. initial_penalty, penalty_update_factor:
       c_0 and the factor c grows by at each outer iteration. time_budget_s: wall-clock budget
@@ -223,6 +225,8 @@ class SolverConfig:
 
     method: OuterMethod = OuterMethod.PENALTY
     tolerance: float = 1e-3
+    initial_tolerance: float = 1e-1
+    tolerance_update_factor: float = 0.1
     constraint_tolerance_m: float = 1e-3
     lbfgs_memory: int = 10
     max_inner_iterations: int = 300
@@ -241,6 +245,11 @@ class SolverConfig:
             raise ValueError(f"solver.method must be one of {allowed}, got {self.method!r}") from None
         object.__setattr__(self, "method", method)
         object.__setattr__(self, "tolerance", _positive(o, "tolerance", self.tolerance))
+        object.__setattr__(self, "initial_tolerance", _positive(o, "initial_tolerance", self.initial_tolerance))
+        tuf = _positive(o, "tolerance_update_factor", self.tolerance_update_factor)
+        if tuf > 1.0:
+            raise ValueError(f"solver.tolerance_update_factor must be in (0, 1], got {self.tolerance_update_factor!r}")
+        object.__setattr__(self, "tolerance_update_factor", tuf)
         object.__setattr__(
             self, "constraint_tolerance_m", _positive(o, "constraint_tolerance_m", self.constraint_tolerance_m)
         )

@@ -20,12 +20,16 @@ Safety constraints, for every constrained step j in [2, N] and every cloud point
 p_1 = T_s v_0 is fixed by the current velocity (forward Euler), so j = 1 cannot be
 influenced and is excluded; its value is reported by ``initial_step_violation_m``.
 
-The penalty / augmented-Lagrangian term added to f is, for each pair,
+The constraint is used scaled, g~ = g / (2 d_s), which is d_s - |p - o| to first order
+near the boundary: violations and the penalty weight are then in metres whatever d_s
+(with the raw d_s^2 - r^2 a small d_s needs a penalty 1 / (4 d_s^2) times larger for the
+same violation, and PANOC suffers the conditioning). The penalty / augmented-Lagrangian
+term added to f is, for each pair,
 
-    (1 / 2c) * max(0, c * g_ji + y_ji)^2
+    (1 / 2c) * max(0, c * g~_ji + y_ji)^2
 
-with y = 0 for the pure penalty method; this equals (c/2) * max(0, g)^2 = (c/2) h^2 with
-the paper's h = max(0, d_s^2 - |p - o|^2). It is C^1 with a piecewise-smooth gradient.
+with y = 0 for the pure penalty method; this equals (c / 8 d_s^2) h^2 with the paper's
+h = max(0, d_s^2 - |p - o|^2). It is C^1 with a piecewise-smooth gradient.
 """
 
 from __future__ import annotations
@@ -69,13 +73,14 @@ def rollout_kernel(u, v0, dyn, P, V):  # pragma: no cover - compiled
 
 
 @nb.njit(cache=True, nogil=True)
-def cost_grad_kernel(u, v0, xref, uref, uprev, qx, qu, qdu, dyn, cloud, counts, d2, c, y, use_y, grad, P, V, LP, LV):  # pragma: no cover
+def cost_grad_kernel(u, v0, xref, uref, uprev, qx, qu, qdu, dyn, cloud, counts, d2, gs, c, y, use_y, grad, P, V, LP, LV):  # pragma: no cover
     """Cost, penalty and gradient in one pass, allocation-free.
 
     u (3N,), v0 (3,), xref (6,), uref (3,), uprev (3,); qx (6,6), qu (3,3), qdu (3,3);
     dyn = [T_s, alpha, K_v]; cloud (M, 2) sorted by range; counts (N+1,) int64: step j
     only looks at cloud[:counts[j]] (the points its reachable disc can come within d_s
-    of, see Problem.build); d2 = d_s^2; c = penalty weight; y (N+1, M)
+    of, see Problem.build); d2 = d_s^2; gs = 1 / (2 d_s), the constraint's scale;
+    c = penalty weight; y (N+1, M)
     multipliers (read only when use_y); grad (3N,) output; P, V, LP, LV (N+1, 3) work.
     Returns (f, penalty_term, min_r2): the cost f(u), the penalty/ALM term, and the
     smallest squared horizontal distance over constrained pairs (inf if no points).
@@ -109,6 +114,7 @@ def cost_grad_kernel(u, v0, xref, uref, uprev, qx, qu, qdu, dyn, cloud, counts, 
     pen = 0.0
     min_r2 = np.inf
     inv2c = 0.5 / c
+    cg = c * gs
     for j in range(2, n + 1):
         px = P[j, 0]
         py = P[j, 1]
@@ -121,13 +127,14 @@ def cost_grad_kernel(u, v0, xref, uref, uprev, qx, qu, qdu, dyn, cloud, counts, 
             if r2 < min_r2:
                 min_r2 = r2
             if use_y:
-                w = c * (d2 - r2) + y[j, i]
+                w = cg * (d2 - r2) + y[j, i]
             else:
-                w = c * (d2 - r2)
+                w = cg * (d2 - r2)
             if w > 0.0:
                 pen += w * w * inv2c
-                gx -= 2.0 * w * dx
-                gy -= 2.0 * w * dy
+                # d g / d p = -2 (p - o) gs
+                gx -= 2.0 * gs * w * dx
+                gy -= 2.0 * gs * w * dy
         LP[j, 0] += gx
         LP[j, 1] += gy
     # Adjoint sweep: lambda_k = dl/dx_k + A^T lambda_{k+1}; dJ/du_k = B^T lambda_{k+1}.
@@ -183,7 +190,7 @@ def min_distance_sq_kernel(P, cloud, counts, first_step):  # pragma: no cover
 
 
 @nb.njit(cache=True, nogil=True)
-def alm_update_kernel(P, cloud, counts, d2, c, y, first_step):  # pragma: no cover
+def alm_update_kernel(P, cloud, counts, d2, gs, c, y, first_step):  # pragma: no cover
     """Multiplier update y_ji <- max(0, y_ji + c g_ji) for the ALM outer loop."""
     for j in range(first_step, P.shape[0]):
         px = P[j, 0]
@@ -191,7 +198,7 @@ def alm_update_kernel(P, cloud, counts, d2, c, y, first_step):  # pragma: no cov
         for i in range(counts[j]):
             dx = px - cloud[i, 0]
             dy = py - cloud[i, 1]
-            w = y[j, i] + c * (d2 - dx * dx - dy * dy)
+            w = y[j, i] + c * gs * (d2 - dx * dx - dy * dy)
             y[j, i] = w if w > 0.0 else 0.0
 
 
@@ -282,8 +289,13 @@ class Problem:
     def d2(self) -> float:
         return self.config.safety.distance_m**2
 
+    @property
+    def gscale(self) -> float:
+        """1 / (2 d_s): g = gscale (d_s^2 - |p - o|^2) ~ d_s - |p - o| (metres) near the boundary."""
+        return 0.5 / self.config.safety.distance_m
+
     def kernel_args(self) -> tuple:
-        """(v0, xref, uref, uprev, qx, qu, qdu, dyn, cloud, counts, d2) as the kernels take them."""
+        """(v0, xref, uref, uprev, qx, qu, qdu, dyn, cloud, counts, d2, gs) as the kernels take them."""
         w = self.config.weights
         return (
             self.velocity_mps,
@@ -297,6 +309,7 @@ class Problem:
             self.cloud_m,
             self.step_counts,
             self.d2,
+            self.gscale,
         )
 
     # ---- evaluation helpers (allocate; for tests, reporting, reference solvers) ------

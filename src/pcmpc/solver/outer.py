@@ -14,6 +14,7 @@ count through a running estimate of the time per iteration.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 
@@ -52,6 +53,24 @@ class PanocSolver:
         self._grad = np.zeros(n)
         self._no_y = np.zeros((1, 1))
         self._sec_per_iter = 2e-5  # refined by measurement after every inner solve
+        #: cumulative PANOC counters: gamma halvings, tau = 0 steps, tau = 1 steps, rejected pairs
+        self.stats = np.zeros(4, dtype=np.int64)
+        self._warm_up()
+
+    def _warm_up(self) -> None:
+        """Load (or compile) every kernel now, so the first control step meets its deadline."""
+        from ..config import ControllerConfig
+
+        original = self.settings
+        cfg = ControllerConfig(horizon_steps=self._n // 3, solver=original)
+        prob = Problem.build(cfg, np.zeros(3), np.ones(6), np.array([[0.5, 0.0]]))
+        try:
+            for method in OuterMethod:
+                self.settings = dataclasses.replace(original, method=method)
+                self.solve(prob, time_budget_s=60.0)
+        finally:
+            self.settings = original
+        self.stats[:] = 0
 
     def solve(
         self,
@@ -84,6 +103,7 @@ class PanocSolver:
         use_alm = st.method is OuterMethod.ALM and cloud.shape[0] > 0
         y = np.zeros((N + 1, cloud.shape[0])) if use_alm else self._no_y
         c = st.initial_penalty
+        inner_tol = max(st.initial_tolerance, st.tolerance)
         total_inner = 0
         outer = 0
         status = SolveStatus.MAX_ITERATIONS
@@ -93,6 +113,9 @@ class PanocSolver:
         mem_rows = self._S.shape[0] if self._lbfgs_on else 0
         S = self._S[:mem_rows] if mem_rows else self._S[:0]
         Yb = self._Y[:mem_rows] if mem_rows else self._Y[:0]
+        polished = False
+        stalled = 0  # consecutive outer iterations that cut the violation by less than 10 %
+        updates = 0  # penalty / multiplier updates, capped by max_outer_iterations - 1
         while True:
             outer += 1
             remaining = deadline - time.perf_counter()
@@ -103,8 +126,8 @@ class PanocSolver:
             cap = int(min(cap, max(1.0, remaining / self._sec_per_iter)))
             t_in = time.perf_counter()
             it, residual, code = panoc_kernel(
-                u, lo, hi, *args, c, y, use_alm, st.tolerance, cap,
-                self._W, S, Yb, self._rho, self._alpha, self._P, self._V, self._LP, self._LV,
+                u, lo, hi, *args, c, y, use_alm, inner_tol, cap,
+                self._W, S, Yb, self._rho, self._alpha, self._P, self._V, self._LP, self._LV, self.stats,
             )
             if it > 0:
                 # Clipped so that one slow call (JIT compilation, a preempted process)
@@ -123,21 +146,35 @@ class PanocSolver:
                 violation = 0.0
             inner_ok = code == STATUS_CONVERGED
             if violation <= st.constraint_tolerance_m:
-                status = SolveStatus.CONVERGED if inner_ok else SolveStatus.MAX_ITERATIONS
+                if inner_ok and inner_tol > st.tolerance and not polished and time.perf_counter() < deadline:
+                    # Feasible, but solved loosely: one more solve, at the same penalty, to
+                    # the final tolerance (not counted against max_outer_iterations).
+                    inner_tol = st.tolerance
+                    polished = True
+                    continue
+                status = SolveStatus.CONVERGED if inner_ok and inner_tol <= st.tolerance else SolveStatus.MAX_ITERATIONS
                 break
-            if outer >= st.max_outer_iterations:
+            stalled = stalled + 1 if violation > 0.9 * prev_violation else 0
+            if stalled >= 2:
+                # A growing penalty no longer buys feasibility (e.g. the vehicle is already
+                # inside d_s of a point): more outer iterations only cost time.
+                status = SolveStatus.INFEASIBLE
+                break
+            if updates + 1 >= st.max_outer_iterations:
                 status = SolveStatus.MAX_ITERATIONS
                 break
             if time.perf_counter() >= deadline:
                 status = SolveStatus.DEADLINE
                 break
             if use_alm:
-                alm_update_kernel(self._P, cloud, counts, problem.d2, c, y, FIRST_CONSTRAINED_STEP)
+                alm_update_kernel(self._P, cloud, counts, problem.d2, problem.gscale, c, y, FIRST_CONSTRAINED_STEP)
                 if violation > 0.5 * prev_violation:
                     c = min(c * st.penalty_update_factor, st.max_penalty)
             else:
                 c = min(c * st.penalty_update_factor, st.max_penalty)
             prev_violation = violation
+            updates += 1
+            inner_tol = max(st.tolerance, inner_tol * st.tolerance_update_factor)
         if np.all(np.isfinite(u)):
             f, _, _ = cost_grad_kernel(u, *args, c, y, use_alm, self._grad, self._P, self._V, self._LP, self._LV)
         else:

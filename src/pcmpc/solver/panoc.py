@@ -50,13 +50,15 @@ def _dot(a, b):  # pragma: no cover
 
 @nb.njit(cache=True, nogil=True)
 def panoc_kernel(
-    u, lo, hi, v0, xref, uref, uprev, qx, qu, qdu, dyn, cloud, counts, d2, c, y, use_y,
-    tol, max_iter, W, S, Yb, rho_buf, alpha_buf, P, V, LP, LV,
+    u, lo, hi, v0, xref, uref, uprev, qx, qu, qdu, dyn, cloud, counts, d2, gs, c, y, use_y,
+    tol, max_iter, W, S, Yb, rho_buf, alpha_buf, P, V, LP, LV, stats,
 ):  # pragma: no cover - compiled
     """Run PANOC from u (3N,), in place: on return u holds the solution u_bar.
 
     W (WORK_ROWS, 3N), S and Yb (memory, 3N), rho_buf and alpha_buf (memory,) are work
-    arrays; P, V, LP, LV (N+1, 3) are the cost kernel's. Returns
+    arrays; P, V, LP, LV (N+1, 3) are the cost kernel's. stats (4,) int64 accumulates
+    [gamma halvings, line searches ending at tau = 0, full steps tau = 1, rejected
+    L-BFGS pairs] for diagnostics. Returns
     (iterations, |r|_inf / gamma at the last iterate, status code).
     """
     n = u.shape[0]
@@ -80,7 +82,7 @@ def panoc_kernel(
         v = u[i]
         tmp[i] = a if v < a else (b if v > b else v)
     # Initial Lipschitz estimate by a finite difference of the gradient.
-    f, pen, _ = cost_grad_kernel(tmp, v0, xref, uref, uprev, qx, qu, qdu, dyn, cloud, counts, d2, c, y, use_y, grad, P, V, LP, LV)
+    f, pen, _ = cost_grad_kernel(tmp, v0, xref, uref, uprev, qx, qu, qdu, dyn, cloud, counts, d2, gs, c, y, use_y, grad, P, V, LP, LV)
     psi = f + pen
     if not np.isfinite(psi):
         return 0, np.inf, STATUS_NOT_FINITE
@@ -89,7 +91,7 @@ def panoc_kernel(
         delta = max(1e-6 * abs(tmp[i]), 1e-6)
         unew[i] = tmp[i] + delta
         nd += delta * delta
-    cost_grad_kernel(unew, v0, xref, uref, uprev, qx, qu, qdu, dyn, cloud, counts, d2, c, y, use_y, gtmp, P, V, LP, LV)
+    cost_grad_kernel(unew, v0, xref, uref, uprev, qx, qu, qdu, dyn, cloud, counts, d2, gs, c, y, use_y, gtmp, P, V, LP, LV)
     ng = 0.0
     for i in range(n):
         dg = gtmp[i] - grad[i]
@@ -125,12 +127,13 @@ def panoc_kernel(
         gr = _dot(grad, r)
         rr = _dot(r, r)
         while True:
-            fb, pb, _ = cost_grad_kernel(ubar, v0, xref, uref, uprev, qx, qu, qdu, dyn, cloud, counts, d2, c, y, use_y, gbar, P, V, LP, LV)
+            fb, pb, _ = cost_grad_kernel(ubar, v0, xref, uref, uprev, qx, qu, qdu, dyn, cloud, counts, d2, gs, c, y, use_y, gbar, P, V, LP, LV)
             psibar = fb + pb
             if psibar <= psi - gr + 0.5 * lip * rr + 1e-12 * max(1.0, abs(psi)) or lip > 1e15:
                 break
             lip *= 2.0
             gamma *= 0.5
+            stats[0] += 1
             sigma *= 2.0
             count = 0  # the residual map changed with gamma: old pairs are invalid
             _project(x, gamma, grad, lo, hi, ubar)
@@ -172,7 +175,7 @@ def panoc_kernel(
             for ls in range(_MAX_LINE_SEARCH):
                 for i in range(n):
                     unew[i] = x[i] - (1.0 - tau) * r[i] + tau * d[i]
-                fn, pn, _ = cost_grad_kernel(unew, v0, xref, uref, uprev, qx, qu, qdu, dyn, cloud, counts, d2, c, y, use_y, gnew, P, V, LP, LV)
+                fn, pn, _ = cost_grad_kernel(unew, v0, xref, uref, uprev, qx, qu, qdu, dyn, cloud, counts, d2, gs, c, y, use_y, gnew, P, V, LP, LV)
                 psinew = fn + pn
                 if np.isfinite(psinew):
                     _project(unew, gamma, gnew, lo, hi, ubarnew)
@@ -186,9 +189,13 @@ def panoc_kernel(
                     fbenew = psinew - gdr + s2 / (2.0 * gamma)
                     if fbenew <= fbe - sigma * rr:
                         accepted = True
+                        if ls == 0:
+                            stats[2] += 1
                         break
                 tau *= 0.5
         if not accepted:
+            if count > 0:
+                stats[1] += 1
             # tau = 0: the projected-gradient step, whose value and gradient we already have.
             for i in range(n):
                 unew[i] = ubar[i]
@@ -213,6 +220,8 @@ def panoc_kernel(
                 head = (head + 1) % mem
                 if count < mem:
                     count += 1
+            else:
+                stats[3] += 1
         for i in range(n):
             x[i] = unew[i]
             grad[i] = gnew[i]

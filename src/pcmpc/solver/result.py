@@ -17,6 +17,7 @@ class SolveStatus(str, enum.Enum):
     MAX_ITERATIONS = "max_iterations"  # iteration caps reached first
     DEADLINE = "deadline"  # the time budget ran out
     NOT_FINITE = "not_finite"  # the iterate or the cost became NaN / inf
+    INFEASIBLE = "infeasible"  # the violation stopped shrinking as the penalty grew: no input keeps d_s
     SKIPPED = "skipped"  # no solve was run (e.g. the fallback was commanded directly)
 
     @property
@@ -30,7 +31,8 @@ class SolveResult:
 
     inputs_mps: the input sequence u_0..u_{N-1}, shape (N, 3), m/s, inside the input box.
     status: SolveStatus. inner_iterations: PANOC iterations summed over outer iterations.
-    outer_iterations: penalty / ALM updates performed. solve_time_s: wall clock, s.
+    outer_iterations: inner solves run (penalty / ALM updates + 1, plus a final polish
+    at the target tolerance when the looser early solves were already feasible). solve_time_s: wall clock, s.
     cost: f(u), the cost without safety terms. max_violation_m: max(0, d_s - distance)
     over constrained steps and points, m. fixed_point_residual: |u - T_gamma(u)|_inf / gamma
     at the last inner iterate. penalty: final penalty weight c.

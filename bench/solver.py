@@ -1,0 +1,140 @@
+"""Solver benchmark: pcmpc (PANOC + penalty / ALM) against IPOPT on seeded instances.
+
+Instances: pcmpc.sim.instances (cylinder ahead, wall, corridor with baffles), all 360
+lidar points, solved from a cold start (zero inputs) as the paper's tables would.
+Every configuration runs on the same instances in the same process, side by side.
+
+    .venv/bin/python bench/solver.py                    # N = 20 and 40, 20 instances per kind
+    .venv/bin/python bench/solver.py --instances 5 --no-ipopt
+
+Prints a Markdown table: per method, horizon and instance kind, the median / p95 / max
+solve time over all solves (instances x repeats), median inner iterations, max
+violation of d_s, and the worst cost ratio against IPOPT (same instance). Also prints the
+cold-start time of a fresh process (import + first controller step), with the compiled
+kernel cache warm and with it empty.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import subprocess
+import sys
+import tempfile
+import time
+
+import numpy as np
+
+from pcmpc.config import ControllerConfig, SolverConfig
+from pcmpc.sim.instances import KINDS, make_instances
+from pcmpc.solver import PanocSolver
+
+
+def _progress(iterable, desc):
+    try:
+        from tqdm import tqdm
+
+        return tqdm(iterable, desc=desc, leave=False, file=sys.stderr)
+    except ImportError:  # pragma: no cover
+        return iterable
+
+
+def run_solver(name, solver_factory, instances, cfg, repeats):
+    solver = solver_factory(cfg)
+    rows = []
+    for inst in _progress(instances, name):
+        prob = inst.problem(cfg)
+        results = [solver.solve(prob) for _ in range(repeats)]
+        rows.append((inst, results))
+    return rows
+
+
+def summarise(rows, ref_costs=None):
+    out = {}
+    for kind in KINDS:
+        sel = [(i, rs) for i, rs in rows if i.kind == kind]
+        if not sel:
+            continue
+        times = np.array([r.solve_time_s for _, rs in sel for r in rs]) * 1e3
+        iters = np.array([rs[0].inner_iterations for _, rs in sel])
+        viol = max(rs[0].max_violation_m for _, rs in sel) * 1e3
+        ok = sum(rs[0].status.value == "converged" for _, rs in sel)
+        ratio = float("nan")
+        if ref_costs is not None:
+            ratio = max(rs[0].cost / ref_costs[(i.kind, i.seed)] for i, rs in sel)
+        out[kind] = dict(
+            median=np.median(times), p95=np.percentile(times, 95), max=times.max(),
+            iters=np.median(iters), viol=viol, ratio=ratio, converged=f"{ok}/{len(sel)}",
+        )
+    return out
+
+
+def cold_start_s(cache_dir: str | None) -> float:
+    code = (
+        "import time; t=time.perf_counter(); import numpy as np; from pcmpc import BackupController;"
+        "c=BackupController(); c.step([0.5,0,0],[5,0,0],np.array([[1.5,0.1]]));"
+        "print(time.perf_counter()-t)"
+    )
+    env = dict(os.environ)
+    if cache_dir is not None:
+        env["NUMBA_CACHE_DIR"] = cache_dir
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
+    return float(out.stdout.strip().splitlines()[-1])
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--instances", type=int, default=20, help="instances per kind (default 20)")
+    ap.add_argument("--repeats", type=int, default=10, help="solves per instance (default 10)")
+    ap.add_argument("--horizons", type=int, nargs="+", default=[20, 40])
+    ap.add_argument("--no-ipopt", action="store_true", help="skip the IPOPT reference")
+    ap.add_argument("--no-cold-start", action="store_true")
+    args = ap.parse_args(argv)
+
+    print(f"# pcmpc solver benchmark — {time.strftime('%Y-%m-%d')}, {platform.node()}, "
+          f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}")
+    print(f"# command: {' '.join([os.path.basename(sys.argv[0])] + (argv or sys.argv[1:]))}")
+    methods = {
+        "pcmpc penalty (default)": lambda cfg: PanocSolver(cfg.solver, cfg.horizon_steps),
+        "pcmpc ALM": lambda cfg: PanocSolver(SolverConfig(method="alm"), cfg.horizon_steps),
+        "pcmpc penalty, paper-like c0=1, x1.75": lambda cfg: PanocSolver(
+            SolverConfig(initial_penalty=1.0, penalty_update_factor=1.75), cfg.horizon_steps
+        ),
+    }
+    print()
+    print("| solver | N | kind | median ms | p95 ms | max ms | median iters | max viol. mm | worst cost / IPOPT | converged |")
+    print("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
+    for n in args.horizons:
+        cfg = ControllerConfig(horizon_steps=n)
+        instances = make_instances(args.instances, seed=1000, config=cfg)
+        ref_costs = None
+        table = {}
+        if not args.no_ipopt:
+            from pcmpc.solver.ipopt import IpoptSolver
+
+            rows = run_solver(f"IPOPT N={n}", lambda cfg: IpoptSolver(), instances, cfg, 1)
+            ref_costs = {(i.kind, i.seed): rs[0].cost for i, rs in rows}
+            table["IPOPT (CasADi, exact Hessian)"] = summarise(rows, ref_costs)
+        for name, factory in methods.items():
+            rows = run_solver(f"{name} N={n}", factory, instances, cfg, args.repeats)
+            table[name] = summarise(rows, ref_costs)
+        for name, per_kind in table.items():
+            for kind, s in per_kind.items():
+                print(f"| {name} | {n} | {kind} | {s['median']:.3f} | {s['p95']:.3f} | {s['max']:.3f} | "
+                      f"{s['iters']:.0f} | {s['viol']:.2f} | {s['ratio']:.5f} | {s['converged']} |")
+        sys.stdout.flush()
+    if not args.no_cold_start:
+        warm = cold_start_s(None)
+        with tempfile.TemporaryDirectory() as tmp:
+            empty = cold_start_s(tmp)
+        print()
+        print("| cold start (fresh process: import + controller + first step) | s |")
+        print("| --- | --- |")
+        print(f"| compiled-kernel cache warm | {warm:.2f} |")
+        print(f"| cache empty (compiles every kernel) | {empty:.2f} |")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
