@@ -12,6 +12,7 @@ with status 2; ``--debug`` shows the traceback instead.
 from __future__ import annotations
 
 import argparse
+import importlib
 import sys
 import textwrap
 from pathlib import Path
@@ -20,6 +21,14 @@ from typing import Sequence
 __all__ = ["main"]
 
 PLANTS = ("kinematic", "quadrotor")
+
+# Subcommands implemented in their own modules: (name, module, help). Each module defines
+# ``add_arguments(parser)`` and ``run(args) -> int`` and keeps its heavy imports inside
+# ``run``, so that ``pcmpc --help`` stays fast.
+_PLUGIN_COMMANDS = (
+    ("replay", "pcmpc.replay", "run the controller over recorded scans (ROS 1/2 bags, CARMEN logs)"),
+    ("bench-worlds", "pcmpc.sim.batch", "run many worlds (BARN, maps, SDF) in parallel and summarise"),
+)
 
 
 def _add_run_options(p: argparse.ArgumentParser, default_out: str) -> None:
@@ -71,6 +80,17 @@ def _parser() -> argparse.ArgumentParser:
     _add_run_options(sim, "out")
 
     sub.add_parser("scenarios", help="list the built-in scenarios")
+    for name, module_name, help_text in _PLUGIN_COMMANDS:
+        try:
+            module = importlib.import_module(module_name)
+        except ModuleNotFoundError as exc:
+            if exc.name != module_name:
+                raise
+            continue  # not part of this build
+        p = sub.add_parser(name, help=help_text, description=(module.__doc__ or help_text).strip().splitlines()[0],
+                           formatter_class=argparse.RawDescriptionHelpFormatter)
+        module.add_arguments(p)
+        p.set_defaults(_plugin=module)
     return ap
 
 
@@ -155,6 +175,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             return _scenarios()
         if args.command == "demo":
             return _run(args, "A")
+        if getattr(args, "_plugin", None) is not None:
+            return int(args._plugin.run(args))
         return _run(args, args.target)
     except (ValueError, OSError) as exc:
         if args.debug:
