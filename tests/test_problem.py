@@ -6,21 +6,27 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from pcmpc.config import ControllerConfig, WeightsConfig
+from pcmpc.config import CloudConfig, ControllerConfig, WeightsConfig
 from pcmpc.model import prediction_matrices
 from pcmpc.problem import FIRST_CONSTRAINED_STEP, Problem, reach_radii
 
 
-def _random_problem(rng, cfg=None, n_points=200, spread=2.0):
-    cfg = cfg or ControllerConfig()
-    cloud = rng.uniform(-spread, spread, size=(n_points, 2))
+# Kernel tests run without thinning so every point is compared; the reduction has its own tests.
+EXACT = ControllerConfig(cloud=CloudConfig(reduction_spacing_m=0.0))
+
+
+def _random_problem(rng, cfg=None, n_points=200, spread=2.0, cloud=None):
+    cfg = cfg or EXACT
+    if cloud is None:
+        cloud = rng.uniform(-spread, spread, size=(n_points, 2))
     v0 = rng.uniform(-1, 1, size=3)
     ref = np.concatenate([rng.uniform(-5, 5, size=3), rng.uniform(-0.5, 0.5, size=3)])
     return Problem.build(cfg, v0, ref, cloud, previous_input_mps=rng.uniform(-1, 1, 3))
 
 
-def _numpy_objective(problem: Problem, u: np.ndarray, c: float, y=None) -> float:
-    """Independent formulation from the prediction matrices (no kernel code)."""
+def _numpy_objective(problem: Problem, u: np.ndarray, c: float, y=None, cloud=None) -> float:
+    """Independent formulation from the prediction matrices (no kernel code), over every
+    point of ``cloud`` (default: the problem's)."""
     cfg = problem.config
     n = cfg.horizon_steps
     pred = prediction_matrices(cfg.model, n)
@@ -33,10 +39,10 @@ def _numpy_objective(problem: Problem, u: np.ndarray, c: float, y=None) -> float
     f += np.einsum("ji,ik,jk->", du, cfg.weights.input_matrix, du)
     dr = np.diff(np.vstack([problem.previous_input_mps, u]), axis=0)
     f += np.einsum("ji,ik,jk->", dr, cfg.weights.input_rate_matrix, dr)
-    cloud = problem.cloud_m
+    cloud = problem.cloud_m if cloud is None else cloud
     pen = 0.0
     for j in range(FIRST_CONSTRAINED_STEP, n + 1):  # p_j is row j - 1
-        g = (problem.d2 - ((p[j - 1, :2] - cloud) ** 2).sum(axis=1)) / (2 * cfg.safety.distance_m)
+        g = (problem.d2 - ((p[j - 1, :2] - cloud) ** 2).sum(axis=1)) / (2 * problem.distance_m)
         yj = 0.0 if y is None else y[j]
         w = np.maximum(0.0, c * g + yj)
         pen += (w**2).sum() / (2 * c)
@@ -47,7 +53,7 @@ def test_cost_matches_independent_numpy_formulation():
     rng = np.random.default_rng(0)
     q = np.diag([2.0, 3.0, 1.0, 8.0, 7.0, 6.0])
     q[0, 3] = q[3, 0] = 0.5  # a full (non-diagonal) PSD weight exercises the coupling terms
-    cfg = ControllerConfig(weights=WeightsConfig(state=q))
+    cfg = EXACT.replace(weights=WeightsConfig(state=q))
     for _ in range(10):
         prob = _random_problem(rng, cfg)
         u = rng.uniform(-1, 1, size=(cfg.horizon_steps, 3))
@@ -109,20 +115,23 @@ def test_reach_radii_bound_every_admissible_trajectory(seed, vx, vy, umax):
 
 def test_culling_is_exact():
     rng = np.random.default_rng(7)
-    cfg = ControllerConfig()
     for _ in range(10):
-        prob = _random_problem(rng, cfg, n_points=500, spread=6.0)
-        assert prob.step_counts[-1] < prob.cloud_m.shape[0]  # some points are culled
-        u = rng.uniform(-1, 1, size=(cfg.horizon_steps, 3))
+        cloud = rng.uniform(-6, 6, size=(500, 2))
+        prob = _random_problem(rng, EXACT, cloud=cloud)
+        assert prob.cloud_m.shape[0] < cloud.shape[0]  # some points are culled
+        assert prob.step_counts[2] < prob.step_counts[-1]  # and fewer for early steps
+        u = rng.uniform(-1, 1, size=(EXACT.horizon_steps, 3))
         c = 1e3
-        f_ref, pen_ref = _numpy_objective(prob, u, c)  # loops over every point
+        f_ref, pen_ref = _numpy_objective(prob, u, c, cloud=cloud)  # every original point
         psi, _ = prob.penalized(u, c)
         assert psi == pytest.approx(f_ref + pen_ref, rel=1e-12)
-        assert prob.max_violation_m(u) == pytest.approx(prob.max_violation_m(u, cloud_m=prob.cloud_m), abs=0)
+        # The violation over the culled cloud equals the one over every original point
+        # (both are zero or both come from the same nearest point).
+        assert prob.max_violation_m(u) == prob.max_violation_m(u, cloud_m=cloud)
 
 
 def test_first_step_is_not_constrained_and_reported():
-    cfg = ControllerConfig()
+    cfg = EXACT
     # Heading at 1 m/s towards a point 0.5 m ahead: p_1 = (0.1, 0) is 0.4 m from it.
     prob = Problem.build(cfg, [1.0, 0.0, 0.0], np.zeros(6), [[0.5, 0.0]])
     assert prob.initial_step_violation_m() == pytest.approx(0.3)

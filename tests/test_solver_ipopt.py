@@ -7,7 +7,9 @@ ahead, a wall, and a corridor with baffles, every one with all 360 lidar points,
 pcmpc.sim.instances (feasible by construction: braking keeps d_s).
 
 Targets with the default settings: cost within 1 % of IPOPT's or lower, and max violation
-of d_s under 5 mm. Both start from the same point (zero inputs), so both meet the same
+of d_s under 5 mm. pcmpc runs with its defaults (cloud thinned to a 1 cm net, constraint
+at d_s + 1 cm, see pcmpc.cloud.reduce_cloud); IPOPT gets every point at d_s, so the
+comparison also covers what the reduction costs. Both start from the same point (zero inputs), so both meet the same
 local minimum of this nonconvex problem unless one of them is not converged.
 """
 
@@ -16,7 +18,7 @@ import pytest
 
 pytest.importorskip("casadi")
 
-from pcmpc.config import ControllerConfig, SolverConfig  # noqa: E402
+from pcmpc.config import CloudConfig, ControllerConfig, SolverConfig  # noqa: E402
 from pcmpc.sim.instances import make_instances  # noqa: E402
 from pcmpc.solver import PanocSolver, SolveStatus  # noqa: E402
 from pcmpc.solver.ipopt import IpoptSolver  # noqa: E402
@@ -26,7 +28,8 @@ INSTANCES = make_instances(10, seed=100)
 
 @pytest.fixture(scope="module")
 def ipopt_results():
-    cfg = ControllerConfig()
+    # IPOPT solves the unreduced problem: every point in reach, at d_s exactly.
+    cfg = ControllerConfig(cloud=CloudConfig(reduction_spacing_m=0.0))
     ip = IpoptSolver(tolerance=1e-8)
     return [ip.solve(inst.problem(cfg)) for inst in INSTANCES]
 
@@ -43,7 +46,8 @@ def test_against_ipopt(ipopt_results, method):
         res = solver.solve(prob, time_budget_s=1.0)
         assert res.status is SolveStatus.CONVERGED, (inst.kind, inst.seed, res)
         assert res.max_violation_m < 5e-3, (inst.kind, inst.seed, res.max_violation_m)
-        # Re-check the violation independently over every original point (no culling).
+        # Re-check the violation independently over every original point (no culling),
+        # against d_s itself.
         P, _ = prob.predict(res.inputs_mps)
         d = np.sqrt(((P[2:, None, :2] - inst.cloud_m[None]) ** 2).sum(axis=2)).min()
         assert d > cfg.safety.distance_m - 5e-3

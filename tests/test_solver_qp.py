@@ -92,7 +92,8 @@ def test_default_tolerance_cost_is_near_optimal():
         prob = Problem.build(cfg, v0, ref, np.zeros((0, 2)), previous_input_mps=uprev)
         res = solver.solve(prob, time_budget_s=10.0)
         _, f_ls = _least_squares(prob)
-        # f(u) - f* <= |grad-mapping|^2 / (2 mu): with tolerance 1e-3 per entry over 60
-        # entries and mu = 2, <= 1.5e-5 absolute, i.e. < 1e-6 relative for f* ~ 1e2..1e3.
+        # Strong convexity (mu = 2) bounds the suboptimality by the gradient mapping G:
+        # f(u) - f* <= (1 + gamma L)^2 |G|^2 / (2 mu) <= 4 * 60 * tol^2 / 4 = 6e-3 for the
+        # default tol = 1e-2 per entry over 60 entries, i.e. ~1e-5 relative.
         assert res.status is SolveStatus.CONVERGED
-        assert f_ls <= res.cost <= f_ls * (1 + 1e-6) + 1e-5
+        assert f_ls - 1e-9 <= res.cost <= f_ls + 60 * cfg.solver.tolerance**2

@@ -106,7 +106,7 @@ def _run(args: argparse.Namespace, target: str) -> int:
 
     cfg = load_config(args.config) if args.config else ControllerConfig()
     scen = resolve_scenario(target)
-    if scen.world_only and (args.start is None or args.goal is None):
+    if scen.world_only and (getattr(args, "start", None) is None or getattr(args, "goal", None) is None):
         raise ValueError(f"{target} is a world file, not a scenario: give --start X Y Z and --goal X Y Z")
     lidar_changes = {}
     if args.lidar_noise is not None:
@@ -115,7 +115,8 @@ def _run(args: argparse.Namespace, target: str) -> int:
         lidar_changes["range_noise_std_m"] = args.lidar_noise
     if args.duration is not None and not args.duration > 0:
         raise ValueError(f"--duration must be > 0, got {args.duration}")
-    scen = scen.with_overrides(start_m=args.start, goal_m=args.goal, duration_s=args.duration, **lidar_changes)
+    start, goal = getattr(args, "start", None), getattr(args, "goal", None)  # demo has neither
+    scen = scen.with_overrides(start_m=start, goal_m=goal, duration_s=args.duration, **lidar_changes)
     plant = _make_plant(args.plant, cfg)
     lidar = Lidar(scen.lidar, np.random.default_rng(args.seed))
     out = Path(args.out) / f"{scen.name}_{args.plant}" if args.command == "simulate" else Path(args.out)

@@ -10,9 +10,10 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
+import numba as nb
 import numpy as np
 
-__all__ = ["LaserScan", "scan_to_points", "as_cloud"]
+__all__ = ["LaserScan", "scan_to_points", "as_cloud", "reduce_cloud"]
 
 
 @dataclass(frozen=True)
@@ -111,3 +112,101 @@ def as_cloud(points: Any, name: str = "cloud") -> np.ndarray:
         bad = int(np.count_nonzero(~np.isfinite(arr).all(axis=1)))
         raise ValueError(f"{name} has {bad} point(s) with NaN or inf coordinates; drop them first")
     return np.ascontiguousarray(arr, dtype=float)
+
+
+# ---------------------------------------------------------------------------------------
+# Reduction with a guarantee
+# ---------------------------------------------------------------------------------------
+
+
+@nb.njit(cache=True, nogil=True)
+def _ranges_kernel(points, out):  # pragma: no cover - compiled
+    for i in range(points.shape[0]):
+        out[i] = math.sqrt(points[i, 0] * points[i, 0] + points[i, 1] * points[i, 1])
+
+
+@nb.njit(cache=True, nogil=True)
+def _epsilon_net_kernel(points, spacing):  # pragma: no cover - compiled
+    """Greedy spacing-net in the given order: keep point i unless a kept point lies closer
+    than ``spacing``. Hash grid of cell = spacing, open addressing. Returns a bool mask."""
+    m = points.shape[0]
+    keep = np.zeros(m, dtype=np.bool_)
+    if m == 0:
+        return keep
+    cap = 16
+    while cap < 2 * m:
+        cap *= 2
+    mask = cap - 1
+    key_x = np.empty(cap, dtype=np.int64)
+    key_y = np.empty(cap, dtype=np.int64)
+    head = np.full(cap, -1, dtype=np.int64)
+    used = np.zeros(cap, dtype=np.bool_)
+    nxt = np.full(m, -1, dtype=np.int64)
+    inv = 1.0 / spacing
+    s2 = spacing * spacing
+    for i in range(m):
+        x = points[i, 0]
+        y = points[i, 1]
+        cx = np.int64(math.floor(x * inv))
+        cy = np.int64(math.floor(y * inv))
+        covered = False
+        for ddx in range(-1, 2):
+            if covered:
+                break
+            for ddy in range(-1, 2):
+                qx = cx + ddx
+                qy = cy + ddy
+                slot = ((qx * 73856093) ^ (qy * 19349663)) & mask
+                while used[slot] and not (key_x[slot] == qx and key_y[slot] == qy):
+                    slot = (slot + 1) & mask
+                if not used[slot]:
+                    continue
+                k = head[slot]
+                while k >= 0:
+                    dx = x - points[k, 0]
+                    dy = y - points[k, 1]
+                    if dx * dx + dy * dy < s2:
+                        covered = True
+                        break
+                    k = nxt[k]
+                if covered:
+                    break
+        if not covered:
+            keep[i] = True
+            slot = ((cx * 73856093) ^ (cy * 19349663)) & mask
+            while used[slot] and not (key_x[slot] == cx and key_y[slot] == cy):
+                slot = (slot + 1) & mask
+            if not used[slot]:
+                used[slot] = True
+                key_x[slot] = cx
+                key_y[slot] = cy
+            nxt[i] = head[slot]
+            head[slot] = i
+    return keep
+
+
+def reduce_cloud(points: np.ndarray, max_range_m: float, spacing_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """Cull and thin a cloud, sorted by range; returns (points (K, 2), ranges (K,)).
+
+    1. Points farther than ``max_range_m`` from the origin are dropped (the caller passes
+       a bound beyond which no predicted position can come within the safety distance).
+    2. With ``spacing_m > 0``, a greedy spacing-net in order of increasing range keeps a
+       point only if no kept point is closer than ``spacing_m``. Guarantee: every dropped
+       point lies within ``spacing_m`` of a kept one, so a position at least d from every
+       kept point is at least d - spacing_m from every original point (triangle
+       inequality). Kept points are mutually >= spacing_m apart, so the kept count is
+       bounded by the area (not the density) of the cloud near the vehicle.
+    Input (M, 2) float64, trusted (validated by ``as_cloud``). O(M) plus a sort of the
+    points within range.
+    """
+    pts = np.ascontiguousarray(points, dtype=float)
+    ranges = np.empty(pts.shape[0])
+    _ranges_kernel(pts, ranges)
+    near = ranges <= max_range_m
+    pts, ranges = pts[near], ranges[near]
+    order = np.argsort(ranges, kind="stable")
+    pts, ranges = np.ascontiguousarray(pts[order]), ranges[order]
+    if spacing_m > 0.0 and pts.shape[0] > 1:
+        keep = _epsilon_net_kernel(pts, float(spacing_m))
+        pts, ranges = np.ascontiguousarray(pts[keep]), ranges[keep]
+    return pts, ranges

@@ -23,6 +23,7 @@ __all__ = [
     "WeightsConfig",
     "InputLimits",
     "SafetyConfig",
+    "CloudConfig",
     "OuterMethod",
     "SolverConfig",
     "ControllerConfig",
@@ -202,6 +203,30 @@ class SafetyConfig:
         object.__setattr__(self, "distance_m", _positive("safety", "distance_m", self.distance_m))
 
 
+@dataclass(frozen=True)
+class CloudConfig:
+    """How the cloud is reduced before solving (see pcmpc.cloud.reduce_cloud).
+
+    reduction_spacing_m: spacing of the greedy point net (0 disables thinning). Every
+      dropped point is within this of a kept one, and the constraint is then imposed at
+      d_s + spacing against the kept points, so every predicted position still keeps d_s
+      from every original point: the guarantee is unchanged, the price is this much
+      extra clearance. Points that no admissible trajectory can bring within d_s are
+      always dropped (exact).
+    max_points: clouds larger than this are refused with ValueError (protects the
+      time budget from a misconfigured sensor driver).
+    """
+
+    reduction_spacing_m: float = 0.01
+    max_points: int = 2_000_000
+
+    def __post_init__(self) -> None:
+        o = "cloud"
+        spacing = _positive(o, "reduction_spacing_m", self.reduction_spacing_m, allow_zero=True)
+        object.__setattr__(self, "reduction_spacing_m", spacing)
+        object.__setattr__(self, "max_points", _int_at_least(o, "max_points", self.max_points, 1))
+
+
 class OuterMethod(str, enum.Enum):
     """Outer loop handling the safety constraints."""
 
@@ -221,10 +246,14 @@ class SolverConfig:
     max_inner_iterations / max_outer_iterations: caps. initial_penalty, penalty_update_factor:
       c_0 and the factor c grows by at each outer iteration. time_budget_s: wall-clock budget
       of one solve (checked between outer iterations and bounding the inner iteration count).
+    neighbor_margin_m: skin of the exact neighbour lists (active-pair bookkeeping): each
+      predicted position keeps the points within d_s + this of where its list was built,
+      rebuilt once it has moved more than this. Exact for any value; it trades list
+      length against rebuilds.
     """
 
     method: OuterMethod = OuterMethod.PENALTY
-    tolerance: float = 1e-3
+    tolerance: float = 1e-2
     initial_tolerance: float = 1e-1
     tolerance_update_factor: float = 0.1
     constraint_tolerance_m: float = 1e-3
@@ -235,6 +264,7 @@ class SolverConfig:
     penalty_update_factor: float = 10.0
     max_penalty: float = 1e9
     time_budget_s: float = 0.05
+    neighbor_margin_m: float = 0.3
 
     def __post_init__(self) -> None:
         o = "solver"
@@ -272,6 +302,7 @@ class SolverConfig:
             )
         object.__setattr__(self, "max_penalty", max_pen)
         object.__setattr__(self, "time_budget_s", _positive(o, "time_budget_s", self.time_budget_s))
+        object.__setattr__(self, "neighbor_margin_m", _positive(o, "neighbor_margin_m", self.neighbor_margin_m))
 
 
 @dataclass(frozen=True)
@@ -287,6 +318,7 @@ class ControllerConfig:
     limits: InputLimits = field(default_factory=InputLimits)
     safety: SafetyConfig = field(default_factory=SafetyConfig)
     solver: SolverConfig = field(default_factory=SolverConfig)
+    cloud: CloudConfig = field(default_factory=CloudConfig)
     horizon_steps: int = 20
 
     def __post_init__(self) -> None:
@@ -296,6 +328,7 @@ class ControllerConfig:
             ("limits", InputLimits),
             ("safety", SafetyConfig),
             ("solver", SolverConfig),
+            ("cloud", CloudConfig),
         ):
             value = getattr(self, name)
             if isinstance(value, dict):

@@ -166,6 +166,11 @@ class BackupController:
             points = cloud.to_points()
         else:
             points = as_cloud(cloud, "cloud")
+        if points.shape[0] > self.config.cloud.max_points:
+            raise ValueError(
+                f"cloud has {points.shape[0]} points, more than cloud.max_points = "
+                f"{self.config.cloud.max_points}; thin it first or raise the limit"
+            )
         rel = wp.position_m if position_m is None else wp.position_m - _vec(position_m, 3, "position_m")
         if time_budget_s is not None:
             time_budget_s = float(time_budget_s)

@@ -39,11 +39,13 @@ from dataclasses import dataclass
 import numba as nb
 import numpy as np
 
+from .cloud import reduce_cloud
 from .config import ControllerConfig
 
 __all__ = [
     "Problem",
     "reach_radii",
+    "neighbour_lists",
     "cost_grad_kernel",
     "rollout_kernel",
     "min_distance_sq_kernel",
@@ -73,17 +75,30 @@ def rollout_kernel(u, v0, dyn, P, V):  # pragma: no cover - compiled
 
 
 @nb.njit(cache=True, nogil=True)
-def cost_grad_kernel(u, v0, xref, uref, uprev, qx, qu, qdu, dyn, cloud, counts, d2, gs, c, y, use_y, grad, P, V, LP, LV):  # pragma: no cover
+def cost_grad_kernel(
+    u, v0, xref, uref, uprev, qx, qu, qdu, dyn, cloud, counts, d2, gs,
+    c, y, use_y, nb_idx, nb_meta, r_list2, margin2, grad, P, V, LP, LV,
+):  # pragma: no cover
     """Cost, penalty and gradient in one pass, allocation-free.
 
     u (3N,), v0 (3,), xref (6,), uref (3,), uprev (3,); qx (6,6), qu (3,3), qdu (3,3);
     dyn = [T_s, alpha, K_v]; cloud (M, 2) sorted by range; counts (N+1,) int64: step j
     only looks at cloud[:counts[j]] (the points its reachable disc can come within d_s
     of, see Problem.build); d2 = d_s^2; gs = 1 / (2 d_s), the constraint's scale;
-    c = penalty weight; y (N+1, M)
-    multipliers (read only when use_y); grad (3N,) output; P, V, LP, LV (N+1, 3) work.
+    c = penalty weight; y (N+1, M) multipliers (read only when use_y).
+
+    Neighbour lists (exact active-pair bookkeeping): nb_idx (N+1, >= M) int32 and
+    nb_meta (N+1, 3) = [anchor x, anchor y, count] hold, for each step j, the points
+    within sqrt(r_list2) of an anchor position. A list is rebuilt (from the prefix
+    cloud[:counts[j]]) when p_j has moved more than sqrt(margin2) from its anchor, or
+    when count < 0 (invalid). With r_list = r_active + margin, every point closer than
+    r_active to p_j is in the list, so no active pair is ever missed; r_active is d_s
+    for the penalty method and sqrt(d_s^2 + max(y) / (c gs)) with multipliers.
+
+    grad (3N,) output; P, V, LP, LV (N+1, 3) work.
     Returns (f, penalty_term, min_r2): the cost f(u), the penalty/ALM term, and the
-    smallest squared horizontal distance over constrained pairs (inf if no points).
+    smallest squared horizontal distance over the listed pairs (exact whenever it is
+    below r_active^2; inf if no pair is listed).
     """
     n = u.shape[0] // 3
     t = dyn[0]
@@ -110,7 +125,7 @@ def cost_grad_kernel(u, v0, xref, uref, uprev, qx, qu, qdu, dyn, cloud, counts, 
                 LP[j, r] = 2.0 * q
             else:
                 LV[j, r - 3] = 2.0 * q
-    # Safety penalty over every constrained step and every point.
+    # Safety penalty over every constrained step and every listed (= every active) point.
     pen = 0.0
     min_r2 = np.inf
     inv2c = 0.5 / c
@@ -118,9 +133,24 @@ def cost_grad_kernel(u, v0, xref, uref, uprev, qx, qu, qdu, dyn, cloud, counts, 
     for j in range(2, n + 1):
         px = P[j, 0]
         py = P[j, 1]
+        cnt = int(nb_meta[j, 2])
+        mx = px - nb_meta[j, 0]
+        my = py - nb_meta[j, 1]
+        if cnt < 0 or mx * mx + my * my > margin2:
+            cnt = 0
+            for i in range(counts[j]):
+                dx = px - cloud[i, 0]
+                dy = py - cloud[i, 1]
+                if dx * dx + dy * dy <= r_list2:
+                    nb_idx[j, cnt] = i
+                    cnt += 1
+            nb_meta[j, 0] = px
+            nb_meta[j, 1] = py
+            nb_meta[j, 2] = cnt
         gx = 0.0
         gy = 0.0
-        for i in range(counts[j]):
+        for k in range(cnt):
+            i = nb_idx[j, k]
             dx = px - cloud[i, 0]
             dy = py - cloud[i, 1]
             r2 = dx * dx + dy * dy
@@ -202,6 +232,14 @@ def alm_update_kernel(P, cloud, counts, d2, gs, c, y, first_step):  # pragma: no
             y[j, i] = w if w > 0.0 else 0.0
 
 
+def neighbour_lists(horizon_steps: int, capacity: int) -> tuple[np.ndarray, np.ndarray]:
+    """Fresh (invalid) neighbour-list storage for cost_grad_kernel: (N+1, capacity) int32
+    indices and (N+1, 3) [anchor x, anchor y, count = -1]."""
+    meta = np.zeros((horizon_steps + 1, 3))
+    meta[:, 2] = -1.0
+    return np.zeros((horizon_steps + 1, max(1, capacity)), dtype=np.int32), meta
+
+
 def reach_radii(config: ControllerConfig, velocity_mps: np.ndarray) -> np.ndarray:
     """Upper bound on the horizontal distance |p_j| reachable at each step, shape (N+1,), m.
 
@@ -227,10 +265,12 @@ class Problem:
 
     velocity_mps: v_0, shape (3,). reference: x_ref = [p_ref (m), v_ref (m/s)], shape (6,).
     previous_input_mps: u_{-1}, shape (3,). input_reference_mps: u_ref, shape (3,).
-    cloud_m: obstacle points sorted by range, shape (M, 2). step_counts: shape (N+1,),
-    int64; step j is checked against cloud_m[:step_counts[j]] only: every other point is
-    farther than reach_radii[j] + d_s, so no admissible input brings p_j within d_s of it
-    (an exact reduction, not an approximation).
+    cloud_m: obstacle points sorted by range, shape (M, 2), after pcmpc.cloud.reduce_cloud.
+    distance_m: the distance imposed against cloud_m: d_s + the reduction spacing (so that
+    d_s holds against every original point), d_s without thinning. step_counts: shape
+    (N+1,), int64; step j is checked against cloud_m[:step_counts[j]] only: every other
+    point is farther than reach_radii[j] + distance_m, so no admissible input brings p_j
+    within distance_m of it (exact).
     Arrays are trusted (validated by the controller at the API boundary).
     """
 
@@ -241,6 +281,7 @@ class Problem:
     input_reference_mps: np.ndarray
     cloud_m: np.ndarray
     step_counts: np.ndarray
+    distance_m: float
 
     @classmethod
     def build(
@@ -259,12 +300,12 @@ class Problem:
             ref = np.concatenate([ref, np.zeros(3)])
         v0 = f64(velocity_mps).reshape(3)
         cloud = f64(cloud_m).reshape(-1, 2) if np.size(cloud_m) else np.zeros((0, 2))
-        ranges = np.hypot(cloud[:, 0], cloud[:, 1])
-        order = np.argsort(ranges, kind="stable")
-        cloud = np.ascontiguousarray(cloud[order])
-        limit = reach_radii(config, v0) + config.safety.distance_m
+        spacing = config.cloud.reduction_spacing_m
+        distance = config.safety.distance_m + spacing
         # A tiny relative margin absorbs rounding in |o| and in the bound itself.
-        counts = np.searchsorted(ranges[order], limit * (1.0 + 1e-9) + 1e-12, side="right").astype(np.int64)
+        limit = (reach_radii(config, v0) + distance) * (1.0 + 1e-9) + 1e-12
+        cloud, ranges = reduce_cloud(cloud, float(limit[-1]), spacing)
+        counts = np.searchsorted(ranges, limit, side="right").astype(np.int64)
         return cls(
             config=config,
             velocity_mps=v0,
@@ -273,6 +314,7 @@ class Problem:
             input_reference_mps=np.zeros(3) if input_reference_mps is None else f64(input_reference_mps).reshape(3),
             cloud_m=cloud,
             step_counts=counts,
+            distance_m=distance,
         )
 
     # ---- static data in kernel form -------------------------------------------------
@@ -287,12 +329,13 @@ class Problem:
 
     @property
     def d2(self) -> float:
-        return self.config.safety.distance_m**2
+        """Squared constraint distance, m^2."""
+        return self.distance_m**2
 
     @property
     def gscale(self) -> float:
-        """1 / (2 d_s): g = gscale (d_s^2 - |p - o|^2) ~ d_s - |p - o| (metres) near the boundary."""
-        return 0.5 / self.config.safety.distance_m
+        """1 / (2 d): g = gscale (d^2 - |p - o|^2) ~ d - |p - o| (metres) near the boundary."""
+        return 0.5 / self.distance_m
 
     def kernel_args(self) -> tuple:
         """(v0, xref, uref, uprev, qx, qu, qdu, dyn, cloud, counts, d2, gs) as the kernels take them."""
@@ -320,7 +363,11 @@ class Problem:
         work = [np.zeros((n + 1, 3)) for _ in range(4)]
         use_y = multipliers is not None
         y = multipliers if use_y else np.zeros((1, 1))
-        f, pen, _ = cost_grad_kernel(u, *self.kernel_args(), float(penalty), y, use_y, grad, *work)
+        nb_idx, nb_meta = neighbour_lists(n, self.cloud_m.shape[0])
+        r_active2 = self.d2 + (float(y.max()) / (penalty * self.gscale) if use_y and y.size else 0.0)
+        f, pen, _ = cost_grad_kernel(
+            u, *self.kernel_args(), float(penalty), y, use_y, nb_idx, nb_meta, r_active2 * (1 + 1e-12) + 1e-12, 0.0, grad, *work
+        )
         return f, pen, grad.reshape(n, 3)
 
     def cost(self, u: np.ndarray) -> float:
@@ -344,11 +391,12 @@ class Problem:
         rollout_kernel(u, self.velocity_mps, self.dyn, P, V)
         return P, V
 
-    def max_violation_m(self, u: np.ndarray, cloud_m: np.ndarray | None = None) -> float:
-        """max(0, d_s - min horizontal distance) over constrained steps j >= 2, metres.
+    def max_violation_m(self, u: np.ndarray, cloud_m: np.ndarray | None = None, distance_m: float | None = None) -> float:
+        """max(0, d - min horizontal distance) over constrained steps j >= 2, metres.
 
         cloud_m: check against every point of another cloud (e.g. the unreduced one);
-        default: this problem's cloud.
+        default: this problem's (reduced) cloud. distance_m: d; default this problem's
+        constraint distance (use config.safety.distance_m against an original cloud).
         """
         P, _ = self.predict(u)
         if cloud_m is None:
@@ -359,12 +407,13 @@ class Problem:
         if cloud.shape[0] == 0:
             return 0.0
         r2 = min_distance_sq_kernel(P, cloud, counts, FIRST_CONSTRAINED_STEP)
-        return max(0.0, self.config.safety.distance_m - float(np.sqrt(r2)))
+        d = self.distance_m if distance_m is None else float(distance_m)
+        return max(0.0, d - float(np.sqrt(r2)))
 
     def initial_step_violation_m(self) -> float:
-        """Violation of d_s at p_1 = T_s v_0, which no input can change (metres)."""
+        """Violation of the constraint distance at p_1 = T_s v_0, which no input can change (m)."""
         if self.cloud_m.shape[0] == 0:
             return 0.0
         p1 = self.config.model.sample_time_s * self.velocity_mps[:2]
         r = np.sqrt(((self.cloud_m - p1) ** 2).sum(axis=1).min())
-        return max(0.0, self.config.safety.distance_m - float(r))
+        return max(0.0, self.distance_m - float(r))

@@ -83,7 +83,7 @@ class IpoptSolver:
         lo = np.tile(cfg.limits.lower, N)
         hi = np.tile(cfg.limits.upper, N)
         x0 = np.zeros(3 * N) if warm_start is None else np.clip(np.asarray(warm_start, float).reshape(-1), lo, hi)
-        d2 = cfg.safety.distance_m**2
+        d2 = problem.distance_m**2
         self.build_time_s = time.perf_counter() - t_build
         t0 = time.perf_counter()
         sol = solver(x0=x0, lbx=lo, ubx=hi, lbg=d2, ubg=np.inf)

@@ -21,7 +21,15 @@ import time
 import numpy as np
 
 from ..config import OuterMethod, SolverConfig
-from ..problem import FIRST_CONSTRAINED_STEP, Problem, alm_update_kernel, cost_grad_kernel, min_distance_sq_kernel, rollout_kernel
+from ..problem import (
+    FIRST_CONSTRAINED_STEP,
+    Problem,
+    alm_update_kernel,
+    cost_grad_kernel,
+    min_distance_sq_kernel,
+    neighbour_lists,
+    rollout_kernel,
+)
 from .panoc import STATUS_CONVERGED, STATUS_NOT_FINITE, WORK_ROWS, panoc_kernel
 from .result import SolveResult, SolveStatus
 
@@ -52,6 +60,7 @@ class PanocSolver:
         self._LV = np.zeros((n // 3 + 1, 3))
         self._grad = np.zeros(n)
         self._no_y = np.zeros((1, 1))
+        self._nb_idx, self._nb_meta = neighbour_lists(n // 3, 1)
         self._sec_per_iter = 2e-5  # refined by measurement after every inner solve
         #: cumulative PANOC counters: gamma halvings, tau = 0 steps, tau = 1 steps, rejected pairs
         self.stats = np.zeros(4, dtype=np.int64)
@@ -91,17 +100,20 @@ class PanocSolver:
         N = n // 3
         if problem.horizon_steps != N:
             raise ValueError(f"problem horizon {problem.horizon_steps} != solver horizon {N}")
-        lo = np.asarray(problem.config.limits.lower_mps, dtype=float)
-        hi = np.asarray(problem.config.limits.upper_mps, dtype=float)
+        lo = np.tile(problem.config.limits.lower, N)  # per flat entry: no modulo in the kernel
+        hi = np.tile(problem.config.limits.upper, N)
         u = np.zeros(n) if warm_start is None else np.array(warm_start, dtype=float).reshape(n)
         if not np.all(np.isfinite(u)):
             u[:] = 0.0
         args = problem.kernel_args()
         cloud = problem.cloud_m
         counts = problem.step_counts
-        d_s = problem.config.safety.distance_m
+        d_s = problem.distance_m  # the constraint distance (d_s + reduction spacing)
         use_alm = st.method is OuterMethod.ALM and cloud.shape[0] > 0
         y = np.zeros((N + 1, cloud.shape[0])) if use_alm else self._no_y
+        if cloud.shape[0] > self._nb_idx.shape[1]:
+            self._nb_idx, self._nb_meta = neighbour_lists(N, cloud.shape[0])
+        margin = st.neighbor_margin_m
         c = st.initial_penalty
         inner_tol = max(st.initial_tolerance, st.tolerance)
         total_inner = 0
@@ -125,8 +137,12 @@ class PanocSolver:
                 break
             cap = int(min(cap, max(1.0, remaining / self._sec_per_iter)))
             t_in = time.perf_counter()
+            r_active2 = problem.d2
+            if use_alm:
+                r_active2 += float(y.max()) / (c * problem.gscale)
+            r_list2 = (math.sqrt(r_active2) * (1 + 1e-12) + margin) ** 2
             it, residual, code = panoc_kernel(
-                u, lo, hi, *args, c, y, use_alm, inner_tol, cap,
+                u, lo, hi, *args, c, y, use_alm, self._nb_idx, self._nb_meta, r_list2, margin * margin, inner_tol, cap,
                 self._W, S, Yb, self._rho, self._alpha, self._P, self._V, self._LP, self._LV, self.stats,
             )
             if it > 0:
@@ -176,7 +192,10 @@ class PanocSolver:
             updates += 1
             inner_tol = max(st.tolerance, inner_tol * st.tolerance_update_factor)
         if np.all(np.isfinite(u)):
-            f, _, _ = cost_grad_kernel(u, *args, c, y, use_alm, self._grad, self._P, self._V, self._LP, self._LV)
+            f, _, _ = cost_grad_kernel(
+                u, *args, 1.0, self._no_y, False, self._nb_idx, self._nb_meta, 0.0, 0.0, self._grad,
+                self._P, self._V, self._LP, self._LV,
+            )
         else:
             f = math.nan
         return SolveResult(

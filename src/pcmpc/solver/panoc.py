@@ -35,8 +35,8 @@ _MAX_LINE_SEARCH = 10
 def _project(x, step, g, lo, hi, out):  # pragma: no cover - compiled
     for i in range(x.shape[0]):
         v = x[i] - step * g[i]
-        a = lo[i % 3]
-        b = hi[i % 3]
+        a = lo[i]
+        b = hi[i]
         out[i] = a if v < a else (b if v > b else v)
 
 
@@ -51,12 +51,16 @@ def _dot(a, b):  # pragma: no cover
 @nb.njit(cache=True, nogil=True)
 def panoc_kernel(
     u, lo, hi, v0, xref, uref, uprev, qx, qu, qdu, dyn, cloud, counts, d2, gs, c, y, use_y,
+    nb_idx, nb_meta, r_list2, margin2,
     tol, max_iter, W, S, Yb, rho_buf, alpha_buf, P, V, LP, LV, stats,
 ):  # pragma: no cover - compiled
     """Run PANOC from u (3N,), in place: on return u holds the solution u_bar.
 
+    lo, hi (3N,): the input box per flat entry.
     W (WORK_ROWS, 3N), S and Yb (memory, 3N), rho_buf and alpha_buf (memory,) are work
-    arrays; P, V, LP, LV (N+1, 3) are the cost kernel's. stats (4,) int64 accumulates
+    arrays; P, V, LP, LV (N+1, 3) are the cost kernel's; nb_idx, nb_meta, r_list2, margin2
+    its neighbour lists (invalidated here: the penalty or multipliers changed since the
+    last call). stats (4,) int64 accumulates
     [gamma halvings, line searches ending at tau = 0, full steps tau = 1, rejected
     L-BFGS pairs] for diagnostics. Returns
     (iterations, |r|_inf / gamma at the last iterate, status code).
@@ -75,14 +79,16 @@ def panoc_kernel(
     tmp = W[9]
     gtmp = W[10]
     out = u
+    for j in range(nb_meta.shape[0]):
+        nb_meta[j, 2] = -1.0
     x = W[9]  # tmp doubles as the current iterate once the Lipschitz estimate is done
     for i in range(n):
-        a = lo[i % 3]
-        b = hi[i % 3]
+        a = lo[i]
+        b = hi[i]
         v = u[i]
         tmp[i] = a if v < a else (b if v > b else v)
     # Initial Lipschitz estimate by a finite difference of the gradient.
-    f, pen, _ = cost_grad_kernel(tmp, v0, xref, uref, uprev, qx, qu, qdu, dyn, cloud, counts, d2, gs, c, y, use_y, grad, P, V, LP, LV)
+    f, pen, _ = cost_grad_kernel(tmp, v0, xref, uref, uprev, qx, qu, qdu, dyn, cloud, counts, d2, gs, c, y, use_y, nb_idx, nb_meta, r_list2, margin2, grad, P, V, LP, LV)
     psi = f + pen
     if not np.isfinite(psi):
         return 0, np.inf, STATUS_NOT_FINITE
@@ -91,7 +97,7 @@ def panoc_kernel(
         delta = max(1e-6 * abs(tmp[i]), 1e-6)
         unew[i] = tmp[i] + delta
         nd += delta * delta
-    cost_grad_kernel(unew, v0, xref, uref, uprev, qx, qu, qdu, dyn, cloud, counts, d2, gs, c, y, use_y, gtmp, P, V, LP, LV)
+    cost_grad_kernel(unew, v0, xref, uref, uprev, qx, qu, qdu, dyn, cloud, counts, d2, gs, c, y, use_y, nb_idx, nb_meta, r_list2, margin2, gtmp, P, V, LP, LV)
     ng = 0.0
     for i in range(n):
         dg = gtmp[i] - grad[i]
@@ -127,7 +133,7 @@ def panoc_kernel(
         gr = _dot(grad, r)
         rr = _dot(r, r)
         while True:
-            fb, pb, _ = cost_grad_kernel(ubar, v0, xref, uref, uprev, qx, qu, qdu, dyn, cloud, counts, d2, gs, c, y, use_y, gbar, P, V, LP, LV)
+            fb, pb, _ = cost_grad_kernel(ubar, v0, xref, uref, uprev, qx, qu, qdu, dyn, cloud, counts, d2, gs, c, y, use_y, nb_idx, nb_meta, r_list2, margin2, gbar, P, V, LP, LV)
             psibar = fb + pb
             if psibar <= psi - gr + 0.5 * lip * rr + 1e-12 * max(1.0, abs(psi)) or lip > 1e15:
                 break
@@ -175,7 +181,7 @@ def panoc_kernel(
             for ls in range(_MAX_LINE_SEARCH):
                 for i in range(n):
                     unew[i] = x[i] - (1.0 - tau) * r[i] + tau * d[i]
-                fn, pn, _ = cost_grad_kernel(unew, v0, xref, uref, uprev, qx, qu, qdu, dyn, cloud, counts, d2, gs, c, y, use_y, gnew, P, V, LP, LV)
+                fn, pn, _ = cost_grad_kernel(unew, v0, xref, uref, uprev, qx, qu, qdu, dyn, cloud, counts, d2, gs, c, y, use_y, nb_idx, nb_meta, r_list2, margin2, gnew, P, V, LP, LV)
                 psinew = fn + pn
                 if np.isfinite(psinew):
                     _project(unew, gamma, gnew, lo, hi, ubarnew)
