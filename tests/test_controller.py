@@ -123,7 +123,7 @@ def test_bad_input_is_refused_at_the_boundary(ctrl, kwargs, needle):
         ctrl.step(args.pop("velocity_mps"), args.pop("waypoint"), args.pop("cloud"), **args)
 
 
-def test_non_finite_solve_falls_back_to_stop(monkeypatch):
+def test_non_finite_solve_falls_back_to_the_brake(monkeypatch):
     ctrl = BackupController()
     n = ctrl.config.horizon_steps
 
@@ -131,9 +131,11 @@ def test_non_finite_solve_falls_back_to_stop(monkeypatch):
         return SolveResult(np.full((n, 3), np.nan), SolveStatus.NOT_FINITE, 3, 1, 1e-4, math.nan, math.nan, math.nan, 100.0)
 
     monkeypatch.setattr(ctrl._solver, "solve", broken)
-    cmd = ctrl.step([0.5, 0, 0], [5, 0, 0], np.zeros((0, 2)))
-    assert cmd.status is CommandStatus.FALLBACK
-    assert np.array_equal(cmd.velocity_mps, np.zeros(3))
+    cmd = ctrl.step([0.5, 0.1, 0], [5, 0, 0], np.zeros((0, 2)))
+    assert cmd.status is CommandStatus.FALLBACK and "non-finite" in cmd.fallback_reason
+    # Deadbeat brake of the model (alpha = T_s / tau = 0.2, K = 1): u = -(1 - alpha) v /
+    # alpha = -4 v, clipped to the box: (-2, -0.4, 0) -> (-1, -0.4, 0).
+    np.testing.assert_allclose(cmd.velocity_mps, [-1.0, -0.4, 0.0], atol=1e-12)
     assert np.all(np.isfinite(cmd.predicted_positions_m))
 
 
@@ -148,7 +150,9 @@ finite = dict(allow_nan=False, allow_infinity=False)
     yaw=st.floats(-10, 10, **finite),
 )
 def test_any_valid_input_gives_a_finite_command_inside_the_box(ctrl, v, wp, cloud, yaw):
-    cmd = ctrl.step(v, wp, cloud, yaw_rad=yaw)
+    ctrl.reset()  # each example on its own: hypothesis needs deterministic examples
+    # A generous budget keeps the example deterministic (never cut by the clock).
+    cmd = ctrl.step(v, wp, cloud, yaw_rad=yaw, time_budget_s=5.0)
     lo, hi = ctrl.config.limits.lower, ctrl.config.limits.upper
     assert np.all(np.isfinite(cmd.velocity_mps))
     assert np.all(cmd.velocity_local_mps >= lo - 1e-12) and np.all(cmd.velocity_local_mps <= hi + 1e-12)

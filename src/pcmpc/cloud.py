@@ -13,7 +13,23 @@ from typing import Any
 import numba as nb
 import numpy as np
 
-__all__ = ["LaserScan", "scan_to_points", "as_cloud", "reduce_cloud"]
+__all__ = ["LaserScan", "scan_to_points", "as_cloud", "reduce_cloud", "as_float_array"]
+
+
+def as_float_array(value: Any, name: str) -> np.ndarray:
+    """``value`` as a float64 array, refusing what would convert silently wrong.
+
+    Only real numbers are accepted (integer or floating dtypes): booleans, complex numbers,
+    strings and objects raise ValueError naming ``name`` (NumPy would turn True into 1.0,
+    drop imaginary parts, or parse "1" as 1.0). Finiteness is checked by the callers.
+    """
+    try:
+        arr = np.asarray(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be an array of real numbers, got {type(value).__name__}") from None
+    if arr.dtype.kind not in "iuf":
+        raise ValueError(f"{name} must hold real numbers, got dtype {arr.dtype} ({type(value).__name__})")
+    return arr.astype(float, copy=False)
 
 
 @dataclass(frozen=True)
@@ -32,10 +48,7 @@ class LaserScan:
     range_max_m: float = math.inf
 
     def __post_init__(self) -> None:
-        try:
-            ranges = np.asarray(self.ranges_m, dtype=float)
-        except (TypeError, ValueError):
-            raise ValueError(f"scan.ranges_m must be numbers, got {type(self.ranges_m).__name__}") from None
+        ranges = as_float_array(self.ranges_m, "scan.ranges_m")
         if ranges.ndim != 1:
             raise ValueError(f"scan.ranges_m must be 1-D, got shape {ranges.shape}")
         ranges = ranges.copy()
@@ -99,10 +112,7 @@ def as_cloud(points: Any, name: str = "cloud") -> np.ndarray:
     """
     if isinstance(points, LaserScan):
         return scan_to_points(points)
-    try:
-        arr = np.asarray(points, dtype=float)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be an array of points of shape (P, 2), got {type(points).__name__}") from None
+    arr = as_float_array(points, name)
     if arr.size == 0:
         return np.zeros((0, 2))
     if arr.ndim != 2 or arr.shape[1] not in (2, 3):

@@ -25,6 +25,7 @@ __all__ = [
     "SafetyConfig",
     "CloudConfig",
     "OuterMethod",
+    "Fallback",
     "SolverConfig",
     "ControllerConfig",
     "load_config",
@@ -193,14 +194,28 @@ class InputLimits:
         return np.array(self.upper_mps, dtype=float)
 
 
+class Fallback(str, enum.Enum):
+    """What the controller commands when the solver's answer cannot be used."""
+
+    BRAKE = "brake"  # the deadbeat stop of the model within the input box (stops fastest, never reverses)
+    HOVER = "hover"  # u = 0: the model's velocity decays with tau_v
+
+
 @dataclass(frozen=True)
 class SafetyConfig:
-    """Safety distance d_s (m) kept, in the horizontal plane, from every cloud point."""
+    """Safety distance d_s (m) kept, in the horizontal plane, from every cloud point, and
+    the fallback command (see Fallback and docs/design.md, "Fallback policy")."""
 
     distance_m: float = 0.7
+    fallback: Fallback = Fallback.BRAKE
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "distance_m", _positive("safety", "distance_m", self.distance_m))
+        try:
+            object.__setattr__(self, "fallback", Fallback(self.fallback))
+        except ValueError:
+            allowed = ", ".join(m.value for m in Fallback)
+            raise ValueError(f"safety.fallback must be one of {allowed}, got {self.fallback!r}") from None
 
 
 @dataclass(frozen=True)
@@ -245,7 +260,7 @@ class SolverConfig:
       position is closer than d_s - this to any point. lbfgs_memory: pairs kept by L-BFGS.
     max_inner_iterations / max_outer_iterations: caps. initial_penalty, penalty_update_factor:
       c_0 and the factor c grows by at each outer iteration. time_budget_s: wall-clock budget
-      of one solve (checked between outer iterations and bounding the inner iteration count).
+      of one solve, enforced inside the inner loop (default: half the 0.1 s sample time).
     neighbor_margin_m: skin of the exact neighbour lists (active-pair bookkeeping): each
       predicted position keeps the points within d_s + this of where its list was built,
       rebuilt once it has moved more than this. Exact for any value; it trades list
@@ -336,6 +351,7 @@ class ControllerConfig:
             elif not isinstance(value, cls):
                 raise ValueError(f"{name} must be a {cls.__name__} or a mapping, got {value!r}")
         object.__setattr__(self, "horizon_steps", _int_at_least("controller", "horizon_steps", self.horizon_steps, 2))
+
 
     def replace(self, **changes: Any) -> "ControllerConfig":
         """A copy with some top-level fields replaced (validated again)."""

@@ -22,8 +22,8 @@ from typing import Any
 
 import numpy as np
 
-from .cloud import LaserScan, as_cloud
-from .config import ControllerConfig
+from .cloud import LaserScan, as_cloud, as_float_array
+from .config import ControllerConfig, Fallback
 from .problem import Problem
 from .solver import PanocSolver, SolveResult, SolveStatus
 
@@ -31,10 +31,7 @@ __all__ = ["Waypoint", "Command", "CommandStatus", "BackupController"]
 
 
 def _vec(value: Any, size: int, name: str) -> np.ndarray:
-    try:
-        arr = np.asarray(value, dtype=float).reshape(-1)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be {size} numbers, got {value!r}") from None
+    arr = as_float_array(value, name).reshape(-1)
     if arr.shape != (size,):
         raise ValueError(f"{name} must have shape ({size},), got shape {np.shape(value)}")
     if not np.all(np.isfinite(arr)):
@@ -58,10 +55,7 @@ class Waypoint:
         """A Waypoint from a Waypoint, a (3,) position, or a (6,) [position, velocity]."""
         if isinstance(value, Waypoint):
             return value
-        try:
-            arr = np.asarray(value, dtype=float).reshape(-1)
-        except (TypeError, ValueError):
-            raise ValueError(f"waypoint must be a Waypoint or 3 or 6 numbers, got {value!r}") from None
+        arr = as_float_array(value, "waypoint").reshape(-1)
         if arr.shape == (3,):
             return cls(arr)
         if arr.shape == (6,):
@@ -70,12 +64,12 @@ class Waypoint:
 
 
 class CommandStatus(str, enum.Enum):
-    """What the command is."""
+    """What the command is (see docs/design.md, "Fallback policy")."""
 
     OPTIMAL = "optimal"  # the solver converged: the first optimal input
-    SAFE_SUBOPTIMAL = "safe_suboptimal"  # caps / deadline hit, solution keeps d_s within tolerance
-    UNSAFE = "unsafe"  # best found solution still violates d_s beyond tolerance (sent anyway, see notes)
-    FALLBACK = "fallback"  # the solve failed (non-finite): stop / hover reference u = 0
+    SAFE_SUBOPTIMAL = "safe_suboptimal"  # deadline or caps hit; the solution keeps d_s within tolerance
+    RECOVERY = "recovery"  # already inside d_s (an intrusion): the solution reduces the violation more than braking
+    FALLBACK = "fallback"  # the solution is unusable (non-finite, or unsafe while braking is safer): brake / hover
 
 
 @dataclass(frozen=True)
@@ -87,7 +81,10 @@ class Command:
     predicted_positions_m: local frame, shape (N + 1, 3), row 0 = the vehicle (origin).
     predicted_velocities_mps: local frame, shape (N + 1, 3), row 0 = current velocity.
     inputs_mps: the whole optimal input sequence, local frame, shape (N, 3).
-    status: CommandStatus. solve: the solver's SolveResult. cloud_size: points used.
+    status: CommandStatus. solve: the solver's SolveResult. cloud_size: points received
+    (before reduction). fallback_reason: why the fallback or recovery was chosen ("" else).
+    predicted_violation_m: max(0, d - distance) of the sent prediction against the
+    reduced cloud at the constraint distance d (m).
     """
 
     velocity_mps: np.ndarray
@@ -98,6 +95,8 @@ class Command:
     status: CommandStatus
     solve: SolveResult
     cloud_size: int
+    fallback_reason: str = ""
+    predicted_violation_m: float = 0.0
 
 
 def _rot(yaw: float) -> np.ndarray:
@@ -156,10 +155,9 @@ class BackupController:
         """
         v_world = _vec(velocity_mps, 3, "velocity_mps")
         wp = Waypoint.coerce(waypoint)
-        try:
-            yaw = float(yaw_rad)
-        except (TypeError, ValueError):
-            raise ValueError(f"yaw_rad must be a number, got {yaw_rad!r}") from None
+        if isinstance(yaw_rad, (bool, np.bool_)) or not isinstance(yaw_rad, (int, float, np.integer, np.floating)):
+            raise ValueError(f"yaw_rad must be a real number, got {yaw_rad!r}")
+        yaw = float(yaw_rad)
         if not math.isfinite(yaw):
             raise ValueError(f"yaw_rad must be finite, got {yaw_rad!r}")
         if isinstance(cloud, LaserScan):
@@ -185,17 +183,70 @@ class BackupController:
         warm = np.vstack([self._warm_world[1:], self._warm_world[-1:]]) @ to_local.T
         problem = Problem.build(self.config, v0, reference, points, previous_input_mps=u_prev)
         result = self._solver.solve(problem, warm_start=warm, time_budget_s=time_budget_s)
-        if result.status is SolveStatus.NOT_FINITE or not np.all(np.isfinite(result.inputs_mps)):
-            return self._fallback(problem, result, R, points.shape[0])
+        return self._decide(problem, result, R, points.shape[0])
+
+    # ---- fallback policy -------------------------------------------------------------
+    def fallback_inputs(self, velocity_local_mps: np.ndarray) -> np.ndarray:
+        """The fallback input sequence (N, 3), local frame, from the current velocity.
+
+        brake: at each step the input that brings the model's velocity closest to zero in
+        one step within the box: u = clip(-(1 - alpha) v / (alpha K_v), lo, hi). The
+        velocity then keeps its sign and shrinks at least as fast as with u = 0 (it never
+        reverses), so the braking path is a prefix of the straight coasting path.
+        hover: u = 0.
+        """
+        cfg = self.config
+        n = cfg.horizon_steps
+        if cfg.safety.fallback is Fallback.HOVER:
+            return np.zeros((n, 3))
+        m = cfg.model
+        alpha = m.sample_time_s / m.time_constant_s
+        lo, hi = cfg.limits.lower, cfg.limits.upper
+        u = np.zeros((n, 3))
+        v = np.asarray(velocity_local_mps, dtype=float).copy()
+        gain = (1.0 - alpha) / (alpha * m.velocity_gain)
+        for k in range(n):
+            u[k] = np.clip(-gain * v, lo, hi)
+            v = v + alpha * (m.velocity_gain * u[k] - v)
+        return u
+
+    def _decide(self, problem: Problem, result: SolveResult, R: np.ndarray, cloud_size: int) -> Command:
+        tol = self.config.solver.constraint_tolerance_m
         u = result.inputs_mps
-        if result.status is SolveStatus.CONVERGED:
-            status = CommandStatus.OPTIMAL
-        elif result.max_violation_m <= self.config.solver.constraint_tolerance_m:
-            status = CommandStatus.SAFE_SUBOPTIMAL
-        else:
-            status = CommandStatus.UNSAFE
+        finite = bool(np.all(np.isfinite(u)))
+        reason = ""
+        if finite and result.status is not SolveStatus.NOT_FINITE:
+            viol = problem.step_violations_m(u)
+            if viol.max(initial=0.0) <= tol:
+                status = CommandStatus.OPTIMAL if result.status is SolveStatus.CONVERGED else CommandStatus.SAFE_SUBOPTIMAL
+                return self._command(problem, result, u, status, R, cloud_size, "", float(viol.max(initial=0.0)))
+            brake = self.fallback_inputs(problem.velocity_mps)
+            viol_brake = problem.step_violations_m(brake)
+            # Total violation over the horizon: moving out of an intrusion lowers the later
+            # steps' violations even when the first controllable step cannot be fixed.
+            if viol.sum() < viol_brake.sum() - 1e-9:
+                reason = (
+                    f"inside the safety distance: best solution violates d by {viol.max():.3f} m, "
+                    f"braking by {viol_brake.max():.3f} m ({result.status.value})"
+                )
+                return self._command(problem, result, u, CommandStatus.RECOVERY, R, cloud_size, reason, float(viol.max()))
+            reason = f"solution unsafe by {viol.max():.3f} m ({result.status.value}); braking is no worse"
+            return self._command(problem, result, brake, CommandStatus.FALLBACK, R, cloud_size, reason, float(viol_brake.max(initial=0.0)))
+        brake = self.fallback_inputs(problem.velocity_mps)
+        reason = f"solver returned non-finite values ({result.status.value})"
+        viol_brake = problem.step_violations_m(brake)
+        return self._command(problem, result, brake, CommandStatus.FALLBACK, R, cloud_size, reason, float(viol_brake.max(initial=0.0)))
+
+    def _command(self, problem, result, u, status, R, cloud_size, reason, violation) -> Command:
         P, V = problem.predict(u)
-        self._warm_world = u @ R.T
+        if status is CommandStatus.FALLBACK:
+            # The next warm start should not be the brake, but the solver's last answer
+            # shifted, if it is usable; otherwise start from the brake.
+            sol = result.inputs_mps
+            warm = sol if np.all(np.isfinite(sol)) else u
+        else:
+            warm = u
+        self._warm_world = warm @ R.T
         self._last_command_world = R @ u[0]
         return Command(
             velocity_mps=R @ u[0],
@@ -205,22 +256,7 @@ class BackupController:
             inputs_mps=u.copy(),
             status=status,
             solve=result,
-            cloud_size=int(points.shape[0]),
-        )
-
-    def _fallback(self, problem: Problem, result: SolveResult, R: np.ndarray, cloud_size: int) -> Command:
-        n = self.config.horizon_steps
-        u = np.zeros((n, 3))
-        P, V = problem.predict(u)
-        self._warm_world = np.zeros((n, 3))
-        self._last_command_world = np.zeros(3)
-        return Command(
-            velocity_mps=np.zeros(3),
-            velocity_local_mps=np.zeros(3),
-            predicted_positions_m=P,
-            predicted_velocities_mps=V,
-            inputs_mps=u,
-            status=CommandStatus.FALLBACK,
-            solve=result,
-            cloud_size=cloud_size,
+            cloud_size=int(cloud_size),
+            fallback_reason=reason,
+            predicted_violation_m=violation,
         )

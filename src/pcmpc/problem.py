@@ -220,6 +220,23 @@ def min_distance_sq_kernel(P, cloud, counts, first_step):  # pragma: no cover
 
 
 @nb.njit(cache=True, nogil=True)
+def step_violations_kernel(P, cloud, counts, d, first_step, out):  # pragma: no cover
+    """out[j - first_step] = max(0, d - min_i |P[j, :2] - cloud[i]|) over cloud[:counts[j]]."""
+    for j in range(first_step, P.shape[0]):
+        best = np.inf
+        px = P[j, 0]
+        py = P[j, 1]
+        for i in range(counts[j]):
+            dx = px - cloud[i, 0]
+            dy = py - cloud[i, 1]
+            r2 = dx * dx + dy * dy
+            if r2 < best:
+                best = r2
+        v = d - np.sqrt(best)
+        out[j - first_step] = v if v > 0.0 else 0.0
+
+
+@nb.njit(cache=True, nogil=True)
 def alm_update_kernel(P, cloud, counts, d2, gs, c, y, first_step):  # pragma: no cover
     """Multiplier update y_ji <- max(0, y_ji + c g_ji) for the ALM outer loop."""
     for j in range(first_step, P.shape[0]):
@@ -409,6 +426,13 @@ class Problem:
         r2 = min_distance_sq_kernel(P, cloud, counts, FIRST_CONSTRAINED_STEP)
         d = self.distance_m if distance_m is None else float(distance_m)
         return max(0.0, d - float(np.sqrt(r2)))
+
+    def step_violations_m(self, u: np.ndarray) -> np.ndarray:
+        """Per constrained step j = 2..N, max(0, d - distance to the nearest point), (N - 1,), m."""
+        P, _ = self.predict(u)
+        out = np.zeros(self.horizon_steps + 1 - FIRST_CONSTRAINED_STEP)
+        step_violations_kernel(P, self.cloud_m, self.step_counts, self.distance_m, FIRST_CONSTRAINED_STEP, out)
+        return out
 
     def initial_step_violation_m(self) -> float:
         """Violation of the constraint distance at p_1 = T_s v_0, which no input can change (m)."""

@@ -30,7 +30,8 @@ from ..problem import (
     neighbour_lists,
     rollout_kernel,
 )
-from .panoc import STATUS_CONVERGED, STATUS_NOT_FINITE, WORK_ROWS, panoc_kernel
+from .clock import HAVE_KERNEL_CLOCK, NEVER_NS
+from .panoc import STATUS_CONVERGED, STATUS_DEADLINE, STATUS_NOT_FINITE, WORK_ROWS, panoc_kernel
 from .result import SolveResult, SolveStatus
 
 __all__ = ["PanocSolver"]
@@ -61,7 +62,6 @@ class PanocSolver:
         self._grad = np.zeros(n)
         self._no_y = np.zeros((1, 1))
         self._nb_idx, self._nb_meta = neighbour_lists(n // 3, 1)
-        self._sec_per_iter = 2e-5  # refined by measurement after every inner solve
         #: cumulative PANOC counters: gamma halvings, tau = 0 steps, tau = 1 steps, rejected pairs
         self.stats = np.zeros(4, dtype=np.int64)
         self._warm_up()
@@ -81,6 +81,17 @@ class PanocSolver:
             self.settings = original
         self.stats[:] = 0
 
+    def _cost_and_violation(self, problem: Problem, u: np.ndarray, args: tuple) -> tuple[float, float]:
+        """f(u) and the max violation of the constraint distance (m) over steps j >= 2."""
+        f, _, _ = cost_grad_kernel(
+            u, *args, 1.0, self._no_y, False, self._nb_idx, self._nb_meta, 0.0, 0.0, self._grad,
+            self._P, self._V, self._LP, self._LV,
+        )
+        if problem.cloud_m.shape[0] == 0:
+            return f, 0.0
+        r2 = min_distance_sq_kernel(self._P, problem.cloud_m, problem.step_counts, FIRST_CONSTRAINED_STEP)
+        return f, max(0.0, problem.distance_m - math.sqrt(r2))
+
     def solve(
         self,
         problem: Problem,
@@ -96,6 +107,7 @@ class PanocSolver:
         t0 = time.perf_counter()
         budget = st.time_budget_s if time_budget_s is None else float(time_budget_s)
         deadline = t0 + budget
+        deadline_ns = time.monotonic_ns() + int(budget * 1e9) if HAVE_KERNEL_CLOCK else NEVER_NS
         n = self._n
         N = n // 3
         if problem.horizon_steps != N:
@@ -125,31 +137,29 @@ class PanocSolver:
         mem_rows = self._S.shape[0] if self._lbfgs_on else 0
         S = self._S[:mem_rows] if mem_rows else self._S[:0]
         Yb = self._Y[:mem_rows] if mem_rows else self._Y[:0]
+        # Best safe iterate seen (starting with the warm start): returned if the outer loop
+        # ends unsafe, e.g. after a too-long early step jumped across a thin row of points.
+        best_u, best_f = None, math.inf
+        f0, viol0 = self._cost_and_violation(problem, u, args)
+        if viol0 <= st.constraint_tolerance_m:
+            best_u, best_f = u.copy(), f0
         polished = False
         stalled = 0  # consecutive outer iterations that cut the violation by less than 10 %
         updates = 0  # penalty / multiplier updates, capped by max_outer_iterations - 1
         while True:
             outer += 1
-            remaining = deadline - time.perf_counter()
-            cap = st.max_inner_iterations
-            if remaining <= 0.0:
+            if outer > 1 and time.perf_counter() >= deadline:
                 status = SolveStatus.DEADLINE
                 break
-            cap = int(min(cap, max(1.0, remaining / self._sec_per_iter)))
-            t_in = time.perf_counter()
             r_active2 = problem.d2
             if use_alm:
                 r_active2 += float(y.max()) / (c * problem.gscale)
             r_list2 = (math.sqrt(r_active2) * (1 + 1e-12) + margin) ** 2
             it, residual, code = panoc_kernel(
-                u, lo, hi, *args, c, y, use_alm, self._nb_idx, self._nb_meta, r_list2, margin * margin, inner_tol, cap,
+                u, lo, hi, *args, c, y, use_alm, self._nb_idx, self._nb_meta, r_list2, margin * margin,
+                inner_tol, st.max_inner_iterations, deadline_ns,
                 self._W, S, Yb, self._rho, self._alpha, self._P, self._V, self._LP, self._LV, self.stats,
             )
-            if it > 0:
-                # Clipped so that one slow call (JIT compilation, a preempted process)
-                # cannot starve the next solves of iterations.
-                per = min((time.perf_counter() - t_in) / (it + 2), 2e-4)
-                self._sec_per_iter = 0.7 * self._sec_per_iter + 0.3 * per
             total_inner += it
             if code == STATUS_NOT_FINITE or not np.all(np.isfinite(u)):
                 status = SolveStatus.NOT_FINITE
@@ -161,6 +171,13 @@ class PanocSolver:
             else:
                 violation = 0.0
             inner_ok = code == STATUS_CONVERGED
+            if violation <= st.constraint_tolerance_m:
+                f_now, _ = self._cost_and_violation(problem, u, args)
+                if f_now < best_f:
+                    best_u, best_f = u.copy(), f_now
+            if code == STATUS_DEADLINE:
+                status = SolveStatus.DEADLINE
+                break
             if violation <= st.constraint_tolerance_m:
                 if inner_ok and inner_tol > st.tolerance and not polished and time.perf_counter() < deadline:
                     # Feasible, but solved loosely: one more solve, at the same penalty, to
@@ -191,13 +208,12 @@ class PanocSolver:
             prev_violation = violation
             updates += 1
             inner_tol = max(st.tolerance, inner_tol * st.tolerance_update_factor)
-        if np.all(np.isfinite(u)):
-            f, _, _ = cost_grad_kernel(
-                u, *args, 1.0, self._no_y, False, self._nb_idx, self._nb_meta, 0.0, 0.0, self._grad,
-                self._P, self._V, self._LP, self._LV,
-            )
-        else:
-            f = math.nan
+        if violation > st.constraint_tolerance_m and best_u is not None:
+            u = best_u
+            violation = self._cost_and_violation(problem, u, args)[1]
+            if status is not SolveStatus.DEADLINE:
+                status = SolveStatus.MAX_ITERATIONS
+        f = self._cost_and_violation(problem, u, args)[0] if np.all(np.isfinite(u)) else math.nan
         return SolveResult(
             inputs_mps=u.reshape(N, 3).copy(),
             status=status,

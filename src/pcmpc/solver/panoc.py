@@ -20,12 +20,21 @@ import numba as nb
 import numpy as np
 
 from ..problem import cost_grad_kernel
+from .clock import monotonic_ns
 
-__all__ = ["panoc_kernel", "STATUS_CONVERGED", "STATUS_MAX_ITER", "STATUS_NOT_FINITE", "WORK_ROWS"]
+__all__ = [
+    "panoc_kernel",
+    "STATUS_CONVERGED",
+    "STATUS_MAX_ITER",
+    "STATUS_NOT_FINITE",
+    "STATUS_DEADLINE",
+    "WORK_ROWS",
+]
 
 STATUS_CONVERGED = 0
 STATUS_MAX_ITER = 1
 STATUS_NOT_FINITE = 2
+STATUS_DEADLINE = 3
 WORK_ROWS = 11
 _GAMMA_L = 0.95
 _MAX_LINE_SEARCH = 10
@@ -52,11 +61,12 @@ def _dot(a, b):  # pragma: no cover
 def panoc_kernel(
     u, lo, hi, v0, xref, uref, uprev, qx, qu, qdu, dyn, cloud, counts, d2, gs, c, y, use_y,
     nb_idx, nb_meta, r_list2, margin2,
-    tol, max_iter, W, S, Yb, rho_buf, alpha_buf, P, V, LP, LV, stats,
+    tol, max_iter, deadline_ns, W, S, Yb, rho_buf, alpha_buf, P, V, LP, LV, stats,
 ):  # pragma: no cover - compiled
     """Run PANOC from u (3N,), in place: on return u holds the solution u_bar.
 
-    lo, hi (3N,): the input box per flat entry.
+    lo, hi (3N,): the input box per flat entry. deadline_ns: CLOCK_MONOTONIC time (ns,
+    see solver.clock) at which to stop with the current u_bar (checked every iteration).
     W (WORK_ROWS, 3N), S and Yb (memory, 3N), rho_buf and alpha_buf (memory,) are work
     arrays; P, V, LP, LV (N+1, 3) are the cost kernel's; nb_idx, nb_meta, r_list2, margin2
     its neighbour lists (invalidated here: the penalty or multipliers changed since the
@@ -128,6 +138,9 @@ def panoc_kernel(
             status = STATUS_CONVERGED
             break
         if it >= max_iter:
+            break
+        if monotonic_ns() >= deadline_ns:
+            status = STATUS_DEADLINE
             break
         # Quadratic upper bound at u_bar; shrink gamma while it fails.
         gr = _dot(grad, r)
@@ -235,6 +248,12 @@ def panoc_kernel(
             r[i] = rnew[i]
         psi = psinew
         it += 1
-    for i in range(n):
-        out[i] = ubar[i]
+    if it == 0 and status != STATUS_CONVERGED:
+        # Stopped before the first step (deadline): keep the projected warm start, the
+        # best point known, rather than an untried gradient step.
+        for i in range(n):
+            out[i] = x[i]
+    else:
+        for i in range(n):
+            out[i] = ubar[i]
     return it, rinf / gamma, status

@@ -1,0 +1,194 @@
+"""Reliability of the backup layer: deadline, fallback policy, infeasible starts, and
+adversarial input at the API boundary."""
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from hypothesis.extra import numpy as hnp
+
+from pcmpc import BackupController, CommandStatus, ControllerConfig, LaserScan, SafetyConfig, SolverConfig
+from pcmpc.config import CloudConfig, Fallback, InputLimits
+from pcmpc.sim.instances import make_instance
+from pcmpc.solver import SolveResult, SolveStatus
+
+
+def _wall(y, x0=-3.0, x1=3.0, spacing=0.02):
+    """Points of a wall along x at height y (local frame), `spacing` apart."""
+    xs = np.arange(x0, x1 + 1e-9, spacing)
+    return np.column_stack([xs, np.full_like(xs, y)])
+
+
+# ---- deadline --------------------------------------------------------------------------
+
+
+def test_exhausted_budget_returns_the_safe_warm_start_or_the_brake():
+    ctrl = BackupController()
+    inst = make_instance("cylinder", 5)
+    first = ctrl.step(inst.velocity_mps, inst.reference[:3], inst.cloud_m)
+    assert first.status is CommandStatus.OPTIMAL
+    # 1 ns: the kernel sees the deadline at its first check. The shifted previous solution
+    # (the warm start) is returned if it is still safe, otherwise the brake.
+    cmd = ctrl.step(first.predicted_velocities_mps[1], inst.reference[:3] - first.predicted_positions_m[1],
+                    inst.cloud_m - first.predicted_positions_m[1, :2], time_budget_s=1e-9)
+    assert cmd.solve.status is SolveStatus.DEADLINE
+    assert cmd.status in (CommandStatus.SAFE_SUBOPTIMAL, CommandStatus.FALLBACK)
+    if cmd.status is CommandStatus.SAFE_SUBOPTIMAL:
+        np.testing.assert_allclose(cmd.inputs_mps[:-1], first.inputs_mps[1:], atol=1e-12)
+    assert np.all(np.isfinite(cmd.velocity_mps))
+
+
+@pytest.mark.parametrize("budget", [1e-9, 1e-6, 1e-5, 1e-4, 1e-3])
+def test_any_budget_gives_a_finite_command_in_the_box(budget):
+    ctrl = BackupController()
+    inst = make_instance("maze", 3)
+    cmd = ctrl.step(inst.velocity_mps, inst.reference[:3], inst.cloud_m, time_budget_s=budget)
+    lo, hi = ctrl.config.limits.lower, ctrl.config.limits.upper
+    assert np.all(np.isfinite(cmd.velocity_local_mps))
+    assert np.all(cmd.velocity_local_mps >= lo) and np.all(cmd.velocity_local_mps <= hi)
+    # Whatever was sent is safe, or is the fallback / a recovery (never an unsafe optimum).
+    assert cmd.status is not CommandStatus.OPTIMAL or cmd.predicted_violation_m <= 1e-3
+
+
+# ---- fallback policy ---------------------------------------------------------------------
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    v=hnp.arrays(float, 3, elements=st.floats(-3, 3, allow_nan=False)),
+    umax=st.floats(0.05, 3.0),
+)
+def test_brake_never_reverses_and_stops_at_least_as_fast_as_hover(v, umax):
+    cfg = ControllerConfig(limits=InputLimits(lower_mps=(-umax,) * 3, upper_mps=(umax,) * 3))
+    ctrl = BackupController(cfg)
+    u = ctrl.fallback_inputs(v)
+    alpha = 0.2
+    vb, vh = v.copy(), v.copy()
+    for k in range(cfg.horizon_steps):
+        assert np.all(u[k] >= -umax) and np.all(u[k] <= umax)
+        vb_next = vb + alpha * (u[k] - vb)
+        vh = vh + alpha * (0.0 - vh)
+        # Same sign (or zero) per axis: the brake never reverses the motion ...
+        assert np.all(vb_next * vb >= -1e-15)
+        # ... and is never slower to stop than u = 0.
+        assert np.all(np.abs(vb_next) <= np.abs(vh) + 1e-12)
+        vb = vb_next
+
+
+def test_hover_fallback_is_zero():
+    ctrl = BackupController(ControllerConfig(safety=SafetyConfig(fallback=Fallback.HOVER)))
+    assert np.array_equal(ctrl.fallback_inputs([0.5, -0.3, 0.2]), np.zeros((20, 3)))
+
+
+def test_unsafe_solution_is_replaced_by_the_brake(monkeypatch):
+    ctrl = BackupController()
+    n = ctrl.config.horizon_steps
+    wall = _wall(2.0)
+
+    def reckless(problem, warm_start=None, time_budget_s=None):
+        # Full speed at the wall, as a diverged solver might answer.
+        return SolveResult(np.tile([0.0, 1.0, 0.0], (n, 1)), SolveStatus.MAX_ITERATIONS, 300, 8, 1e-3, 1.0, 0.9, 1.0, 1e9)
+
+    monkeypatch.setattr(ctrl._solver, "solve", reckless)
+    cmd = ctrl.step([0.0, 0.5, 0.0], [0, 5, 0], wall)
+    assert cmd.status is CommandStatus.FALLBACK and "unsafe" in cmd.fallback_reason
+    # Brake from 0.5 m/s along y: u_y = clip(-4 * 0.5) = -1.
+    np.testing.assert_allclose(cmd.velocity_mps, [0.0, -1.0, 0.0], atol=1e-12)
+    assert cmd.predicted_violation_m == 0.0  # the braking path keeps d_s from the wall
+
+
+# ---- infeasible start ------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("gap", [0.2, 0.4, 0.6])
+def test_inside_the_safety_distance_it_moves_away(gap):
+    """A wall `gap` m ahead (< d_s = 0.7): the command must back off, not freeze."""
+    cfg = ControllerConfig(solver=SolverConfig(time_budget_s=1.0))
+    ctrl = BackupController(cfg)
+    wall = _wall(gap)
+    cmd = ctrl.step([0, 0, 0], [0, 5, 0], wall)  # goal behind the wall
+    assert cmd.status in (CommandStatus.RECOVERY, CommandStatus.SAFE_SUBOPTIMAL, CommandStatus.OPTIMAL)
+    assert cmd.velocity_mps[1] < -0.05  # away from the wall
+    # Distance to the wall grows along the prediction.
+    d = gap - cmd.predicted_positions_m[:, 1]
+    assert d[-1] > d[2] >= gap - 1e-9
+
+
+def test_recovers_from_an_intrusion_in_closed_loop():
+    """A person steps in 0.3 m in front: the vehicle backs off to d_s within a few seconds."""
+    cfg = ControllerConfig(solver=SolverConfig(time_budget_s=1.0))
+    ctrl = BackupController(cfg)
+    person = 0.3 + 0.15 * np.column_stack([np.cos(np.linspace(0, 2 * np.pi, 40)), np.sin(np.linspace(0, 2 * np.pi, 40))])
+    person[:, 0] -= 0.3  # centred at (0, 0.45): nearest surface 0.3 m ahead
+    p, v = np.zeros(3), np.array([0.0, 0.3, 0.0])
+    statuses = []
+    for _ in range(40):  # 4 s
+        cmd = ctrl.step(v, [0, 5, 0], person - p[:2], position_m=p)
+        statuses.append(cmd.status)
+        p, v = p + 0.1 * v, v + 0.2 * (cmd.velocity_mps - v)
+    dist = np.linalg.norm(person - p[:2], axis=1).min()
+    assert CommandStatus.RECOVERY in statuses
+    assert dist >= 0.7 - 0.01  # back at d_s (the goal is behind the person: it stays there)
+
+
+# ---- adversarial input -------------------------------------------------------------------
+
+_any_float = st.floats(allow_nan=True, allow_infinity=True, width=64)
+
+
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    v=st.one_of(hnp.arrays(float, st.integers(0, 4), elements=_any_float), st.lists(_any_float, max_size=4),
+                st.just("fast"), st.none(), hnp.arrays(complex, 3), hnp.arrays(bool, 3)),
+    wp=st.one_of(hnp.arrays(float, st.sampled_from([3, 6, 2]), elements=_any_float), st.just({"x": 1})),
+    cloud=st.one_of(
+        hnp.arrays(float, st.tuples(st.integers(0, 50), st.sampled_from([2, 3, 1])), elements=_any_float),
+        hnp.arrays(np.int32, st.tuples(st.integers(0, 50), st.just(2))),
+        st.just("points"), st.just([[1.0, 2.0], [3.0]]),
+    ),
+    yaw=st.one_of(_any_float, st.just("north"), st.just(True)),
+)
+def test_adversarial_input_raises_value_error_or_gives_a_safe_command(v, wp, cloud, yaw):
+    ctrl = BackupController()
+    try:
+        cmd = ctrl.step(v, wp, cloud, yaw_rad=yaw, time_budget_s=0.05)
+    except ValueError:
+        return
+    lo, hi = ctrl.config.limits.lower, ctrl.config.limits.upper
+    assert np.all(np.isfinite(cmd.velocity_mps)) and np.all(np.isfinite(cmd.velocity_local_mps))
+    assert np.all(cmd.velocity_local_mps >= lo) and np.all(cmd.velocity_local_mps <= hi)
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    ranges=hnp.arrays(float, st.integers(0, 400), elements=_any_float),
+    angle_min=_any_float,
+    inc=_any_float,
+    rmin=st.floats(-1, 1),
+    rmax=_any_float,
+)
+def test_adversarial_scans_raise_value_error_or_work(ranges, angle_min, inc, rmin, rmax):
+    try:
+        scan = LaserScan(ranges, angle_min_rad=angle_min, angle_increment_rad=inc, range_min_m=rmin, range_max_m=rmax)
+    except ValueError:
+        return
+    pts = scan.to_points()
+    assert pts.ndim == 2 and pts.shape[1] == 2 and np.all(np.isfinite(pts))
+
+
+def test_a_million_points_are_handled_by_the_reduction():
+    rng = np.random.default_rng(0)
+    angles = rng.uniform(-math.pi, math.pi, 1_000_000)
+    r = rng.uniform(1.0, 20.0, angles.size)
+    cloud = np.column_stack([r * np.cos(angles), r * np.sin(angles)])
+    cmd = BackupController().step([0.5, 0, 0], [5, 0, 0], cloud, time_budget_s=0.05)
+    assert cmd.cloud_size == 1_000_000
+    assert np.all(np.isfinite(cmd.velocity_mps))
+
+
+def test_too_many_points_are_refused_clearly():
+    ctrl = BackupController(ControllerConfig(cloud=CloudConfig(max_points=100)))
+    with pytest.raises(ValueError, match="101 points, more than cloud.max_points = 100"):
+        ctrl.step([0, 0, 0], [1, 0, 0], np.ones((101, 2)))
