@@ -9,7 +9,6 @@ the seed is fixed anyway, so the tolerance documents what a correct model guaran
 from __future__ import annotations
 
 import math
-import time
 import warnings
 from pathlib import Path
 
@@ -308,31 +307,8 @@ def test_scan_argument_validation():
 
 
 # ---------------------------------------------------------------------------------------
-# Speed
+# Shared worlds (scan speed is measured in bench/sensors.py, not here)
 # ---------------------------------------------------------------------------------------
-
-
-def mean_scan_time(lidar: Lidar, world: World, pos, n: int = 30) -> float:
-    lidar.scan(world, pos)  # compile / warm up
-    t0 = time.perf_counter()
-    for _ in range(n):
-        lidar.scan(world, pos, 0.1)
-    return (time.perf_counter() - t0) / n
-
-
-def test_scan_speed_1000_primitives():
-    # Requirement: 360 beams against ~1000 primitives in well under a few ms. Budget 5 ms
-    # (measured ~0.1-0.3 ms), leaving a wide margin for slow CI machines.
-    rng = np.random.default_rng(0)
-    c = np.column_stack((rng.uniform(-8, 8, (600, 2)), rng.uniform(0.05, 0.2, 600)))
-    c = c[np.hypot(c[:, 0], c[:, 1]) > 1.0]
-    boxes = [
-        {"type": "box", "center": rng.uniform(-8, 8, 2).tolist(), "size": [0.3, 0.3], "yaw": float(rng.uniform(0, 3))}
-        for _ in range(400)
-    ]
-    boxes = [b for b in boxes if np.hypot(*b["center"]) > 1.0]
-    w = World(circles=c, polygons=world_from_obstacles(boxes).polygons)
-    assert mean_scan_time(Lidar(LidarConfig()), w, [0.0, 0.0, 0.0]) < 5e-3
 
 
 @pytest.mark.parametrize(
@@ -343,7 +319,7 @@ def test_scan_speed_1000_primitives():
         ("worlds/plywood_maze/maze_3_6x6.world", (-2.5, -2.0, 0.1), {"missing_models": "skip"}),
     ],
 )
-def test_scan_speed_on_shared_worlds(rel, pos, options):
+def test_scan_sees_shared_worlds(rel, pos, options):
     f = SHARED / rel
     if not f.exists():
         pytest.skip(f"external test data not available: {f} (see ../shared/data/README.md)")
@@ -353,4 +329,3 @@ def test_scan_speed_on_shared_worlds(rel, pos, options):
     lidar = Lidar(LidarConfig())
     s = lidar.scan(w, pos)
     assert s.valid_mask().sum() > 30  # it does see the world
-    assert mean_scan_time(lidar, w, pos) < 5e-3

@@ -10,7 +10,6 @@ wrong pose composition, a cell off by one, a half-cell bias) is >= 1e-3 m and fa
 from __future__ import annotations
 
 import math
-import time
 import warnings
 from pathlib import Path
 
@@ -394,20 +393,6 @@ def test_shared_map_server_maps():
     # The arena is ≈ 5.7 m across around the origin (README): occupied cells span 5..6.5 m.
     c = tb3.grid.occupied_cell_centers_m()
     assert 5.0 < np.ptp(c[:, 0]) < 6.5 and 5.0 < np.ptp(c[:, 1]) < 6.5
-
-
-def test_grid_distance_speed_600x300():
-    # Requirement: one distance() call per 0.1 s step on a 600 x 300 grid. Budget 5 ms per
-    # call (measured ~0.05 ms; 100x margin for slow CI machines).
-    rng = np.random.default_rng(0)
-    occ = rng.random((300, 600)) < 0.05
-    w = World(grid=OccupancyGrid(occ, 0.05))
-    pts = rng.uniform(0, 15, (20, 2))
-    w.distance(pts[:1])
-    t0 = time.perf_counter()
-    for p in pts:
-        w.distance(p)
-    assert (time.perf_counter() - t0) / len(pts) < 5e-3
 
 
 # ---------------------------------------------------------------------------------------

@@ -13,23 +13,9 @@ from typing import Any
 import numba as nb
 import numpy as np
 
-__all__ = ["LaserScan", "scan_to_points", "as_cloud", "reduce_cloud", "as_float_array"]
+from ._checks import finite_float, real_array
 
-
-def as_float_array(value: Any, name: str) -> np.ndarray:
-    """``value`` as a float64 array, refusing what would convert silently wrong.
-
-    Only real numbers are accepted (integer or floating dtypes): booleans, complex numbers,
-    strings and objects raise ValueError naming ``name`` (NumPy would turn True into 1.0,
-    drop imaginary parts, or parse "1" as 1.0). Finiteness is checked by the callers.
-    """
-    try:
-        arr = np.asarray(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be an array of real numbers, got {type(value).__name__}") from None
-    if arr.dtype.kind not in "iuf":
-        raise ValueError(f"{name} must hold real numbers, got dtype {arr.dtype} ({type(value).__name__})")
-    return arr.astype(float, copy=False)
+__all__ = ["LaserScan", "scan_to_points", "as_cloud", "reduce_cloud"]
 
 
 @dataclass(frozen=True)
@@ -48,21 +34,14 @@ class LaserScan:
     range_max_m: float = math.inf
 
     def __post_init__(self) -> None:
-        ranges = as_float_array(self.ranges_m, "scan.ranges_m")
+        ranges = real_array("scan.ranges_m", self.ranges_m)
         if ranges.ndim != 1:
             raise ValueError(f"scan.ranges_m must be 1-D, got shape {ranges.shape}")
         ranges = ranges.copy()
         ranges.setflags(write=False)
         object.__setattr__(self, "ranges_m", ranges)
         for name in ("angle_min_rad", "angle_increment_rad", "range_min_m"):
-            value = getattr(self, name)
-            try:
-                value = float(value)
-            except (TypeError, ValueError):
-                raise ValueError(f"scan.{name} must be a number, got {value!r}") from None
-            if not math.isfinite(value):
-                raise ValueError(f"scan.{name} must be finite, got {value!r}")
-            object.__setattr__(self, name, value)
+            object.__setattr__(self, name, finite_float(f"scan.{name}", getattr(self, name)))
         if self.angle_increment_rad <= 0.0:
             raise ValueError(f"scan.angle_increment_rad must be > 0, got {self.angle_increment_rad!r}")
         try:
@@ -112,7 +91,7 @@ def as_cloud(points: Any, name: str = "cloud") -> np.ndarray:
     """
     if isinstance(points, LaserScan):
         return scan_to_points(points)
-    arr = as_float_array(points, name)
+    arr = real_array(name, points)
     if arr.size == 0:
         return np.zeros((0, 2))
     if arr.ndim != 2 or arr.shape[1] not in (2, 3):

@@ -18,6 +18,8 @@ from typing import Any
 import numpy as np
 import yaml
 
+from ._checks import finite_float, positive_float, real_array, vector
+
 __all__ = [
     "ModelConfig",
     "WeightsConfig",
@@ -34,21 +36,11 @@ __all__ = [
 
 
 def _finite_float(owner: str, name: str, value: Any) -> float:
-    try:
-        out = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{owner}.{name} must be a number, got {value!r}") from None
-    if not math.isfinite(out):
-        raise ValueError(f"{owner}.{name} must be finite, got {value!r}")
-    return out
+    return finite_float(f"{owner}.{name}", value)
 
 
 def _positive(owner: str, name: str, value: Any, *, allow_zero: bool = False) -> float:
-    out = _finite_float(owner, name, value)
-    if out < 0 or (out == 0 and not allow_zero):
-        bound = ">= 0" if allow_zero else "> 0"
-        raise ValueError(f"{owner}.{name} must be {bound}, got {value!r}")
-    return out
+    return positive_float(f"{owner}.{name}", value, allow_zero=allow_zero)
 
 
 def _int_at_least(owner: str, name: str, value: Any, low: int) -> int:
@@ -63,25 +55,15 @@ def _int_at_least(owner: str, name: str, value: Any, low: int) -> int:
 
 
 def _vector(owner: str, name: str, value: Any, size: int) -> tuple[float, ...]:
-    try:
-        arr = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        raise ValueError(f"{owner}.{name} must be {size} numbers, got {value!r}") from None
+    arr = real_array(f"{owner}.{name}", value)
     if arr.shape == ():
         arr = np.full(size, float(arr))
-    if arr.shape != (size,):
-        raise ValueError(f"{owner}.{name} must have shape ({size},), got shape {arr.shape}")
-    if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{owner}.{name} must be finite, got {arr.tolist()}")
-    return tuple(float(x) for x in arr)
+    return tuple(float(x) for x in vector(f"{owner}.{name}", arr, size))
 
 
 def _psd_matrix(owner: str, name: str, value: Any, size: int) -> tuple[tuple[float, ...], ...]:
     """A weight given as a diagonal (size,) or a full (size, size) matrix -> symmetric PSD tuple."""
-    try:
-        arr = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        raise ValueError(f"{owner}.{name} must be a diagonal or a matrix, got {value!r}") from None
+    arr = real_array(f"{owner}.{name}", value)
     if arr.shape == (size,):
         arr = np.diag(arr)
     if arr.shape != (size, size):

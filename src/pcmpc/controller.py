@@ -22,21 +22,13 @@ from typing import Any
 
 import numpy as np
 
-from .cloud import LaserScan, as_cloud, as_float_array
+from ._checks import finite_float, positive_float, real_array, vector
+from .cloud import LaserScan, as_cloud
 from .config import ControllerConfig, Fallback
 from .problem import Problem
 from .solver import PanocSolver, SolveResult, SolveStatus
 
 __all__ = ["Waypoint", "Command", "CommandStatus", "BackupController"]
-
-
-def _vec(value: Any, size: int, name: str) -> np.ndarray:
-    arr = as_float_array(value, name).reshape(-1)
-    if arr.shape != (size,):
-        raise ValueError(f"{name} must have shape ({size},), got shape {np.shape(value)}")
-    if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name} must be finite, got {arr.tolist()}")
-    return arr
 
 
 @dataclass(frozen=True)
@@ -47,15 +39,15 @@ class Waypoint:
     velocity_mps: Any = (0.0, 0.0, 0.0)
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "position_m", _vec(self.position_m, 3, "waypoint.position_m"))
-        object.__setattr__(self, "velocity_mps", _vec(self.velocity_mps, 3, "waypoint.velocity_mps"))
+        object.__setattr__(self, "position_m", vector("waypoint.position_m", self.position_m, 3))
+        object.__setattr__(self, "velocity_mps", vector("waypoint.velocity_mps", self.velocity_mps, 3))
 
     @classmethod
     def coerce(cls, value: Any) -> "Waypoint":
         """A Waypoint from a Waypoint, a (3,) position, or a (6,) [position, velocity]."""
         if isinstance(value, Waypoint):
             return value
-        arr = as_float_array(value, "waypoint").reshape(-1)
+        arr = real_array("waypoint", value).reshape(-1)
         if arr.shape == (3,):
             return cls(arr)
         if arr.shape == (6,):
@@ -153,13 +145,11 @@ class BackupController:
         time_budget_s: overrides the configured solver time budget for this call.
         Raises ValueError for malformed input (names the argument); never for a bad solve.
         """
-        v_world = _vec(velocity_mps, 3, "velocity_mps")
+        v_world = vector("velocity_mps", velocity_mps, 3)
         wp = Waypoint.coerce(waypoint)
-        if isinstance(yaw_rad, (bool, np.bool_)) or not isinstance(yaw_rad, (int, float, np.integer, np.floating)):
-            raise ValueError(f"yaw_rad must be a real number, got {yaw_rad!r}")
-        yaw = float(yaw_rad)
-        if not math.isfinite(yaw):
-            raise ValueError(f"yaw_rad must be finite, got {yaw_rad!r}")
+        if isinstance(yaw_rad, str):
+            raise ValueError(f"yaw_rad must be a number, got {yaw_rad!r}")
+        yaw = finite_float("yaw_rad", yaw_rad)
         if isinstance(cloud, LaserScan):
             points = cloud.to_points()
         else:
@@ -169,11 +159,9 @@ class BackupController:
                 f"cloud has {points.shape[0]} points, more than cloud.max_points = "
                 f"{self.config.cloud.max_points}; thin it first or raise the limit"
             )
-        rel = wp.position_m if position_m is None else wp.position_m - _vec(position_m, 3, "position_m")
+        rel = wp.position_m if position_m is None else wp.position_m - vector("position_m", position_m, 3)
         if time_budget_s is not None:
-            time_budget_s = float(time_budget_s)
-            if not (time_budget_s > 0 and math.isfinite(time_budget_s)):
-                raise ValueError(f"time_budget_s must be > 0 and finite, got {time_budget_s!r}")
+            time_budget_s = positive_float("time_budget_s", time_budget_s)
         R = _rot(yaw)
         to_local = R.T
         v0 = to_local @ v_world

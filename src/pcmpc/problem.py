@@ -48,7 +48,7 @@ __all__ = [
     "neighbour_lists",
     "cost_grad_kernel",
     "rollout_kernel",
-    "min_distance_sq_kernel",
+    "step_min_r2_kernel",
     "alm_update_kernel",
     "FIRST_CONSTRAINED_STEP",
 ]
@@ -203,25 +203,10 @@ def cost_grad_kernel(
 
 
 @nb.njit(cache=True, nogil=True)
-def min_distance_sq_kernel(P, cloud, counts, first_step):  # pragma: no cover
-    """Smallest squared horizontal distance between P[first_step:] (rows, (N+1, 3)) and
-    cloud[:counts[j]] (M, 2) for each step j."""
-    best = np.inf
-    for j in range(first_step, P.shape[0]):
-        px = P[j, 0]
-        py = P[j, 1]
-        for i in range(counts[j]):
-            dx = px - cloud[i, 0]
-            dy = py - cloud[i, 1]
-            r2 = dx * dx + dy * dy
-            if r2 < best:
-                best = r2
-    return best
-
-
-@nb.njit(cache=True, nogil=True)
-def step_violations_kernel(P, cloud, counts, d, first_step, out):  # pragma: no cover
-    """out[j - first_step] = max(0, d - min_i |P[j, :2] - cloud[i]|) over cloud[:counts[j]]."""
+def step_min_r2_kernel(P, cloud, counts, first_step, out):  # pragma: no cover
+    """out[j - first_step] = min_i |P[j, :2] - cloud[i]|^2 over cloud[:counts[j]] (inf if
+    empty), for the rows j >= first_step of P (N+1, 3). Returns the minimum over steps."""
+    overall = np.inf
     for j in range(first_step, P.shape[0]):
         best = np.inf
         px = P[j, 0]
@@ -232,8 +217,10 @@ def step_violations_kernel(P, cloud, counts, d, first_step, out):  # pragma: no 
             r2 = dx * dx + dy * dy
             if r2 < best:
                 best = r2
-        v = d - np.sqrt(best)
-        out[j - first_step] = v if v > 0.0 else 0.0
+        out[j - first_step] = best
+        if best < overall:
+            overall = best
+    return overall
 
 
 @nb.njit(cache=True, nogil=True)
@@ -423,16 +410,16 @@ class Problem:
             counts = np.full(P.shape[0], cloud.shape[0], dtype=np.int64)
         if cloud.shape[0] == 0:
             return 0.0
-        r2 = min_distance_sq_kernel(P, cloud, counts, FIRST_CONSTRAINED_STEP)
+        r2 = step_min_r2_kernel(P, cloud, counts, FIRST_CONSTRAINED_STEP, np.empty(P.shape[0] - FIRST_CONSTRAINED_STEP))
         d = self.distance_m if distance_m is None else float(distance_m)
         return max(0.0, d - float(np.sqrt(r2)))
 
     def step_violations_m(self, u: np.ndarray) -> np.ndarray:
         """Per constrained step j = 2..N, max(0, d - distance to the nearest point), (N - 1,), m."""
         P, _ = self.predict(u)
-        out = np.zeros(self.horizon_steps + 1 - FIRST_CONSTRAINED_STEP)
-        step_violations_kernel(P, self.cloud_m, self.step_counts, self.distance_m, FIRST_CONSTRAINED_STEP, out)
-        return out
+        r2 = np.empty(self.horizon_steps + 1 - FIRST_CONSTRAINED_STEP)
+        step_min_r2_kernel(P, self.cloud_m, self.step_counts, FIRST_CONSTRAINED_STEP, r2)
+        return np.maximum(0.0, self.distance_m - np.sqrt(r2))
 
     def initial_step_violation_m(self) -> float:
         """Violation of the constraint distance at p_1 = T_s v_0, which no input can change (m)."""

@@ -27,6 +27,7 @@ from typing import Any
 
 import numpy as np
 
+from pcmpc._checks import finite_float
 from pcmpc.cloud import LaserScan
 from pcmpc.sim.world import World
 
@@ -38,15 +39,7 @@ _FULL_CIRCLE_SLACK_RAD = 1e-6
 
 
 def _number(name: str, value: Any) -> float:
-    if isinstance(value, bool):
-        raise ValueError(f"LidarConfig.{name} must be a number, got {value!r}")
-    try:
-        out = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"LidarConfig.{name} must be a number, got {value!r}") from None
-    if not math.isfinite(out):
-        raise ValueError(f"LidarConfig.{name} must be finite, got {value!r}")
-    return out
+    return finite_float(f"LidarConfig.{name}", value)
 
 
 @dataclass(frozen=True)

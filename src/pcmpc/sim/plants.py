@@ -50,6 +50,7 @@ from typing import Any, Protocol, runtime_checkable
 import numba as nb
 import numpy as np
 
+from .._checks import finite_float, vector
 from ..config import ModelConfig
 
 __all__ = [
@@ -79,25 +80,10 @@ BACKENDS: tuple[str, ...] = ("numba", "rotorpy")
 
 def _vector3(name: str, value: Any) -> np.ndarray:
     """A finite float array of shape (3,), or ValueError naming the argument."""
-    try:
-        arr = np.array(value, dtype=float)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be 3 numbers, got {value!r}") from None
-    if arr.shape != (3,):
-        raise ValueError(f"{name} must have shape (3,), got shape {arr.shape}")
-    if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name} must be finite, got {arr.tolist()}")
-    return arr
+    return vector(name, value, 3)
 
 
-def _finite(name: str, value: Any) -> float:
-    try:
-        out = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a number, got {value!r}") from None
-    if not math.isfinite(out):
-        raise ValueError(f"{name} must be finite, got {value!r}")
-    return out
+_finite = finite_float
 
 
 def _duration(value: Any) -> float:

@@ -23,6 +23,7 @@ from typing import Any, Callable, Protocol, Sequence
 
 import numpy as np
 
+from .._checks import positive_float, vector
 from ..controller import BackupController, Waypoint
 from .lidar import Lidar
 from .plants import Plant
@@ -48,16 +49,6 @@ class Termination(str, enum.Enum):
     TIMEOUT = "timeout"  # duration_s elapsed
 
 
-def _positive(name: str, value: Any, allow_zero: bool = False) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a number, got {value!r}") from None
-    if not math.isfinite(v) or v < 0 or (v == 0 and not allow_zero):
-        raise ValueError(f"{name} must be {'>= 0' if allow_zero else '> 0'} and finite, got {value!r}")
-    return v
-
-
 @dataclass(frozen=True)
 class RunConfig:
     """Closed-loop settings. Units in names; validated on construction.
@@ -81,9 +72,9 @@ class RunConfig:
 
     def __post_init__(self) -> None:
         for name in ("duration_s", "goal_tolerance_m", "body_radius_m"):
-            object.__setattr__(self, name, _positive(f"run.{name}", getattr(self, name)))
+            object.__setattr__(self, name, positive_float(f"run.{name}", getattr(self, name)))
         for name in ("stuck_window_s", "stuck_distance_m", "position_noise_std_m", "velocity_noise_std_mps"):
-            object.__setattr__(self, name, _positive(f"run.{name}", getattr(self, name), allow_zero=True))
+            object.__setattr__(self, name, positive_float(f"run.{name}", getattr(self, name), allow_zero=True))
 
 
 class WaypointSource(Protocol):
@@ -121,7 +112,7 @@ class WaypointList:
         if len(self.waypoints) == 0:
             raise ValueError("WaypointList needs at least one waypoint")
         self.waypoints = [Waypoint.coerce(w) for w in self.waypoints]
-        self.switch_radius_m = _positive("switch_radius_m", self.switch_radius_m)
+        self.switch_radius_m = positive_float("switch_radius_m", self.switch_radius_m)
 
     def __call__(self, time_s: float, position_m: np.ndarray) -> Waypoint:
         while self._index < len(self.waypoints) - 1 and np.linalg.norm(
@@ -222,9 +213,7 @@ def run_closed_loop(
     cfg = config or RunConfig()
     if not callable(waypoints):
         waypoints = FixedWaypoint(Waypoint.coerce(waypoints))
-    start = np.asarray(start_m, dtype=float).reshape(-1)
-    if start.shape != (3,) or not np.all(np.isfinite(start)):
-        raise ValueError(f"start_m must be 3 finite numbers, got {start_m!r}")
+    start = vector("start_m", start_m, 3)
     clearance = float(world.distance(start[None, :2], height_m=start[2])[0])
     if clearance < cfg.body_radius_m:
         raise ValueError(

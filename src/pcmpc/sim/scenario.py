@@ -31,6 +31,7 @@ from typing import Any
 import numpy as np
 import yaml
 
+from .._checks import vector
 from ..controller import Waypoint
 from .lidar import LidarConfig
 from .runner import FixedWaypoint, RunConfig, WaypointList
@@ -88,13 +89,7 @@ class Scenario:
 
 
 def _vec3(value: Any, what: str) -> np.ndarray:
-    try:
-        arr = np.asarray(value, dtype=float).reshape(-1)
-    except (TypeError, ValueError):
-        raise ValueError(f"{what} must be 3 numbers (x y z), got {value!r}") from None
-    if arr.shape != (3,) or not np.all(np.isfinite(arr)):
-        raise ValueError(f"{what} must be 3 finite numbers (x y z), got {value!r}")
-    return arr
+    return vector(f"{what} (x y z)", value, 3)
 
 
 def _scenario_dir():

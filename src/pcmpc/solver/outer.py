@@ -26,7 +26,7 @@ from ..problem import (
     Problem,
     alm_update_kernel,
     cost_grad_kernel,
-    min_distance_sq_kernel,
+    step_min_r2_kernel,
     neighbour_lists,
     rollout_kernel,
 )
@@ -60,6 +60,7 @@ class PanocSolver:
         self._LP = np.zeros((n // 3 + 1, 3))
         self._LV = np.zeros((n // 3 + 1, 3))
         self._grad = np.zeros(n)
+        self._r2_steps = np.zeros(n // 3 + 1 - FIRST_CONSTRAINED_STEP)
         self._no_y = np.zeros((1, 1))
         self._nb_idx, self._nb_meta = neighbour_lists(n // 3, 1)
         #: cumulative PANOC counters: gamma halvings, tau = 0 steps, tau = 1 steps, rejected pairs
@@ -89,7 +90,7 @@ class PanocSolver:
         )
         if problem.cloud_m.shape[0] == 0:
             return f, 0.0
-        r2 = min_distance_sq_kernel(self._P, problem.cloud_m, problem.step_counts, FIRST_CONSTRAINED_STEP)
+        r2 = step_min_r2_kernel(self._P, problem.cloud_m, problem.step_counts, FIRST_CONSTRAINED_STEP, self._r2_steps)
         return f, max(0.0, problem.distance_m - math.sqrt(r2))
 
     def solve(
@@ -166,7 +167,7 @@ class PanocSolver:
                 break
             rollout_kernel(u, problem.velocity_mps, args[7], self._P, self._V)
             if cloud.shape[0]:
-                r2 = min_distance_sq_kernel(self._P, cloud, counts, FIRST_CONSTRAINED_STEP)
+                r2 = step_min_r2_kernel(self._P, cloud, counts, FIRST_CONSTRAINED_STEP, self._r2_steps)
                 violation = max(0.0, d_s - math.sqrt(r2))
             else:
                 violation = 0.0
