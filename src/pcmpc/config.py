@@ -257,8 +257,8 @@ class SolverConfig:
     lbfgs_memory: int = 10
     max_inner_iterations: int = 300
     max_outer_iterations: int = 8
-    initial_penalty: float = 100.0
-    penalty_update_factor: float = 10.0
+    initial_penalty: float = 1e4
+    penalty_update_factor: float = 5.0
     max_penalty: float = 1e9
     time_budget_s: float = 0.05
     neighbor_margin_m: float = 0.3
