@@ -224,6 +224,25 @@ def test_docs_list_every_parameter():
     text = (REPO / "docs" / "ros.md").read_text()
     missing = [s.name for s in common.parameter_specs() if f"`{s.name}`" not in text]
     assert not missing, f"docs/ros.md lacks parameters {missing}"
+    # ... and with their current defaults (a changed default must change the docs).
+    import yaml
+
+    defaults = common.default_parameters()
+    for line in text.splitlines():
+        cells = [c.strip() for c in line.strip().strip("|").split("|")]
+        if len(cells) < 3 or not (cells[0].startswith("`") and cells[2].startswith("`")):
+            continue
+        name = cells[0].strip("`")
+        if name not in defaults:
+            continue
+        documented = yaml.safe_load(cells[2].strip("`")) if cells[2] != '`""`' else ""
+        expected = defaults[name]
+        if isinstance(expected, (list, tuple)):
+            assert list(map(float, documented)) == list(map(float, expected)), name
+        elif isinstance(expected, (int, float)) and not isinstance(expected, bool):
+            assert float(documented) == pytest.approx(float(expected)), (name, documented, expected)
+        else:
+            assert documented == expected, (name, documented, expected)
 
 
 # --- scans ----------------------------------------------------------------------------------------
