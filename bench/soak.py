@@ -50,7 +50,7 @@ def main(argv=None) -> int:
     samples = []  # (step, traced MiB, rss MiB)
     errors = non_finite = 0
     statuses: dict[str, int] = {}
-    solve_ms = []
+    solve_ms = np.zeros(args.steps)  # preallocated: the benchmark itself must not grow
     step = 0
     episode = 0
     t0 = time.perf_counter()
@@ -74,7 +74,7 @@ def main(argv=None) -> int:
                 if not np.all(np.isfinite(cmd.velocity_mps)):
                     non_finite += 1
                 statuses[cmd.status.value] = statuses.get(cmd.status.value, 0) + 1
-                solve_ms.append(cmd.solve.solve_time_s * 1e3)
+                solve_ms[step] = cmd.solve.solve_time_s * 1e3
                 state = plant.step(cmd.velocity_mps, 0.1)
                 step += 1
                 bar.update(1)
@@ -84,9 +84,7 @@ def main(argv=None) -> int:
                 if np.linalg.norm(state.position_m - rw.goal_m) < 0.1:
                     break
     wall = time.perf_counter() - t0
-    solve = np.array(solve_ms)
-    # The solve-time list itself grows by 8 bytes a step; it is not the controller's memory.
-    list_mib = len(solve_ms) * 8 / 2**20
+    solve = solve_ms[:step]
     print(f"# soak — {time.strftime('%Y-%m-%d')}, {platform.node()}, {os.cpu_count()} cores, Python {platform.python_version()}")
     print(f"# command: soak.py {' '.join(argv or sys.argv[1:])}")
     print()
@@ -103,8 +101,7 @@ def main(argv=None) -> int:
     if len(samples) >= 3:
         first, last = samples[1], samples[-1]  # skip the first sample (warm-up: caches fill)
         print()
-        print(f"Growth from step {first[0]} to {last[0]}: traced {last[1] - first[1]:+.2f} MiB "
-              f"(of which the benchmark's own solve-time list ~{list_mib * (last[0] - first[0]) / max(step, 1):.2f} MiB), "
+        print(f"Growth from step {first[0]} to {last[0]}: traced {last[1] - first[1]:+.3f} MiB, "
               f"RSS {last[2] - first[2]:+.1f} MiB")
     return 0 if errors == 0 and non_finite == 0 else 1
 
