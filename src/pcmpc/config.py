@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import enum
+import functools
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -127,17 +128,18 @@ class WeightsConfig:
         object.__setattr__(self, "input", _psd_matrix("weights", "input", self.input, 3))
         object.__setattr__(self, "input_rate", _psd_matrix("weights", "input_rate", self.input_rate, 3))
 
-    @property
+    # Cached (built once per config, read on every control step); do not modify them.
+    @functools.cached_property
     def state_matrix(self) -> np.ndarray:
         """Q_x, shape (6, 6)."""
         return np.array(self.state, dtype=float)
 
-    @property
+    @functools.cached_property
     def input_matrix(self) -> np.ndarray:
         """Q_u, shape (3, 3)."""
         return np.array(self.input, dtype=float)
 
-    @property
+    @functools.cached_property
     def input_rate_matrix(self) -> np.ndarray:
         """Q_du, shape (3, 3)."""
         return np.array(self.input_rate, dtype=float)
