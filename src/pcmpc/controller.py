@@ -227,14 +227,10 @@ class BackupController:
 
     def _command(self, problem, result, u, status, R, cloud_size, reason, violation) -> Command:
         P, V = problem.predict(u)
-        if status is CommandStatus.FALLBACK:
-            # The next warm start should not be the brake, but the solver's last answer
-            # shifted, if it is usable; otherwise start from the brake.
-            sol = result.inputs_mps
-            warm = sol if np.all(np.isfinite(sol)) else u
-        else:
-            warm = u
-        self._warm_world = warm @ R.T
+        # The next warm start is what was sent: after a fallback the (safe) braking
+        # sequence, never the rejected answer, which would drag the next solve back into
+        # the same unsafe basin.
+        self._warm_world = u @ R.T
         self._last_command_world = R @ u[0]
         return Command(
             velocity_mps=R @ u[0],
