@@ -1,0 +1,183 @@
+"""The OCP as CasADi expressions, for the reference backends (IPOPT, alpaqa).
+
+Built independently of the compiled kernels in ``pcmpc.problem``: positions and
+velocities come from the prediction matrices (``pcmpc.model.prediction_matrices``), the
+cost is written out as in docs/design.md,
+
+    f(u) = sum_{j=1..N} |x_j - x_ref|^2_{Q_x} + sum_{j=0..N-1} |u_j - u_ref|^2_{Q_u}
+           + |u_j - u_{j-1}|^2_{Q_du},      u_{-1} = the previous input,
+
+and the safety constraints are the plain quantities
+
+    g_ji(u) = |p_j(u) - o_i|^2  (horizontal plane),  required in [d^2, +inf),
+
+for the constrained steps j = 2..N (``FIRST_CONSTRAINED_STEP``) and the cloud points o_i.
+The decision variable is x = u.reshape(-1) of the (N, 3) input array (row-major:
+u_0x, u_0y, u_0z, u_1x, ...).
+
+Two forms:
+
+* ``build_ocp(problem)``: every number of the instance (v_0, references, cloud) a
+  constant of the graph; in SX without culling, the form ``solver/ipopt.py`` writes out. With ``cull=True``
+  step j only meets ``cloud_m[:step_counts[j]]`` (the problem's exact culling: no input
+  in the box brings p_j within d of the other points, so the feasible set is the same).
+* ``build_parametric_ocp(config, capacity)``: the instance data is a parameter vector
+  (``parameter_value(problem, capacity)``), so that one compiled problem serves every
+  instance with the same horizon, model, weights and at most ``capacity`` points. Written
+  with whole-matrix operations, so that in MX the generated C code loops over the points
+  (a fully expanded SX graph of 10^4 constraints makes a C file the compiler chokes on).
+  Unused point slots are put ``PAD_DISTANCE_M`` away, where a constraint can never be
+  active. Every step meets every slot: the structure cannot depend on the data.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from ..config import ControllerConfig
+from ..model import prediction_matrices
+from ..problem import FIRST_CONSTRAINED_STEP, Problem
+
+__all__ = ["CasadiOcp", "build_ocp", "build_parametric_ocp", "parameter_value", "PAD_DISTANCE_M"]
+
+#: where unused point slots of the parametric form are put (m): far beyond any reach
+PAD_DISTANCE_M = 1.0e3
+
+
+@dataclass(frozen=True)
+class CasadiOcp:
+    """min f(x) s.t. lower <= x <= upper and g(x) >= d2 elementwise.
+
+    x: (3N, 1) symbol. f: scalar expression, the cost without safety terms.
+    g: (m, 1) squared horizontal distances. lower, upper: (3N,) input box.
+    d2: squared constraint distance, m^2. param: (n_p, 1) symbol or None.
+    """
+
+    x: Any
+    f: Any
+    g: Any
+    lower: np.ndarray
+    upper: np.ndarray
+    d2: float
+    param: Any = None
+
+    @property
+    def num_constraints(self) -> int:
+        return int(self.g.shape[0])
+
+
+def _rows(row, n: int):
+    return ca.repmat(row, n, 1)
+
+
+def cost_and_positions(config: ControllerConfig, u, v0, xref, uref, uprev):
+    """Cost f and predicted positions P (row j - 1 is p_j, j = 1..N) as expressions.
+
+    u: (N, 3) symbol (SX or MX); v0 (1, 3), xref (1, 6), uref (1, 3), uprev (1, 3):
+    DM or symbols of the same type as u.
+    """
+    N = config.horizon_steps
+    pred = prediction_matrices(config.model, N)
+    P = ca.DM(pred.position_from_velocity.reshape(N, 1)) @ v0 + ca.DM(pred.position_from_inputs) @ u
+    V = ca.DM(pred.velocity_from_velocity.reshape(N, 1)) @ v0 + ca.DM(pred.velocity_from_inputs) @ u
+    E = ca.horzcat(P, V) - _rows(xref, N)
+    Du = u - _rows(uref, N)
+    R = u - ca.vertcat(uprev, u[: N - 1, :])
+    # e^T Q e summed over rows = sum(E .* (E Q)) for symmetric Q
+    f = (
+        ca.sum1(ca.sum2(E * (E @ ca.DM(config.weights.state_matrix))))
+        + ca.sum1(ca.sum2(Du * (Du @ ca.DM(config.weights.input_matrix))))
+        + ca.sum1(ca.sum2(R * (R @ ca.DM(config.weights.input_rate_matrix))))
+    )
+    return f, P
+
+
+def _box(config: ControllerConfig) -> tuple[np.ndarray, np.ndarray]:
+    N = config.horizon_steps
+    return np.tile(config.limits.lower, N), np.tile(config.limits.upper, N)
+
+
+def _inputs(sym, N: int):
+    """x (3N, 1) and u = x viewed as (N, 3) row-major (CasADi reshapes column-major)."""
+    x = sym("u", 3 * N, 1)
+    return x, ca.reshape(x, 3, N).T
+
+
+def build_ocp(problem: Problem, *, cull: bool = False, sym=ca.SX.sym) -> CasadiOcp:
+    """The instance with its data as constants. cull: the problem's exact culling.
+    sym: ``ca.SX.sym`` (expanded graph, as IPOPT gets it) or ``ca.MX.sym`` (one
+    vector operation per step: compact generated code)."""
+    cfg = problem.config
+    N = cfg.horizon_steps
+    x, u = _inputs(sym, N)
+    f, P = cost_and_positions(
+        cfg,
+        u,
+        ca.DM(problem.velocity_mps.reshape(1, 3)),
+        ca.DM(problem.reference.reshape(1, 6)),
+        ca.DM(problem.input_reference_mps.reshape(1, 3)),
+        ca.DM(problem.previous_input_mps.reshape(1, 3)),
+    )
+    cloud = problem.cloud_m
+    g = []
+    for j in range(FIRST_CONSTRAINED_STEP, N + 1):
+        m = int(problem.step_counts[j]) if cull else cloud.shape[0]
+        if m:
+            g.append((P[j - 1, 0] - ca.DM(cloud[:m, 0])) ** 2 + (P[j - 1, 1] - ca.DM(cloud[:m, 1])) ** 2)
+    lo, hi = _box(cfg)
+    gvec = ca.vertcat(*g) if g else (ca.MX(0, 1) if isinstance(x, ca.MX) else ca.SX(0, 1))
+    return CasadiOcp(x=x, f=f, g=gvec, lower=lo, upper=hi, d2=problem.distance_m**2)
+
+
+def _param_layout(capacity: int) -> dict[str, slice]:
+    out, at = {}, 0
+    for name, size in (("v0", 3), ("xref", 6), ("uref", 3), ("uprev", 3), ("ox", capacity), ("oy", capacity)):
+        out[name] = slice(at, at + size)
+        at += size
+    out["all"] = slice(0, at)
+    return out
+
+
+def build_parametric_ocp(config: ControllerConfig, capacity: int, sym=ca.MX.sym) -> CasadiOcp:
+    """The OCP for config's horizon, model, weights and box, and up to ``capacity``
+    points, the instance data a parameter (``parameter_value``). The constraints are
+    ordered point-major: g[(j - 2) + (N - 1) i] belongs to step j and slot i. d2 is
+    config.safety.distance_m + config.cloud.reduction_spacing_m squared, as Problem.build
+    sets it; a solver should take problem.distance_m for the bounds."""
+    N = config.horizon_steps
+    lay = _param_layout(capacity)
+    p = sym("p", lay["all"].stop, 1)
+    row = lambda name: p[lay[name]].T  # noqa: E731
+    x, u = _inputs(sym, N)
+    f, P = cost_and_positions(config, u, row("v0"), row("xref"), row("uref"), row("uprev"))
+    steps = N + 1 - FIRST_CONSTRAINED_STEP
+    Pc = P[FIRST_CONSTRAINED_STEP - 1 :, :]
+    dx = ca.repmat(Pc[:, 0], 1, capacity) - ca.repmat(row("ox"), steps, 1)
+    dy = ca.repmat(Pc[:, 1], 1, capacity) - ca.repmat(row("oy"), steps, 1)
+    g = ca.vec(dx * dx + dy * dy)
+    lo, hi = _box(config)
+    d = config.safety.distance_m + config.cloud.reduction_spacing_m
+    return CasadiOcp(x=x, f=f, g=g, lower=lo, upper=hi, d2=d * d, param=p)
+
+
+def parameter_value(problem: Problem, capacity: int) -> np.ndarray:
+    """The parameter vector of ``build_parametric_ocp(problem.config, capacity)`` for
+    this instance, shape (15 + 2 capacity,); slots past the cloud are padded far away."""
+    m = problem.cloud_m.shape[0]
+    if m > capacity:
+        raise ValueError(f"the cloud has {m} points, more than the capacity {capacity}")
+    lay = _param_layout(capacity)
+    out = np.zeros(lay["all"].stop)
+    out[lay["v0"]] = problem.velocity_mps
+    out[lay["xref"]] = problem.reference
+    out[lay["uref"]] = problem.input_reference_mps
+    out[lay["uprev"]] = problem.previous_input_mps
+    ox = np.full(capacity, PAD_DISTANCE_M)
+    ox[:m] = problem.cloud_m[:, 0]
+    out[lay["ox"]] = ox
+    out[lay["oy"].start : lay["oy"].start + m] = problem.cloud_m[:, 1]
+    return out
