@@ -23,8 +23,6 @@ before anything is timed.
 from __future__ import annotations
 
 import argparse
-import os
-import platform
 import sys
 import time
 from collections import Counter
@@ -37,47 +35,10 @@ from pcmpc.sim.lidar import Lidar
 from pcmpc.sim.plants import KinematicPlant, QuadrotorPlant
 from pcmpc.sim.runner import run_closed_loop
 from pcmpc.sim.scenario import builtin_scenarios, load_scenario
+from _common import command_line, machine_line, progress  # noqa: E402  (bench/ is on sys.path)
 
 TARGET_RTF_QUADROTOR = 3.0
 PLANTS = {"kinematic": KinematicPlant, "quadrotor": QuadrotorPlant}
-
-
-def _progress(total, desc):
-    try:
-        from tqdm import tqdm
-
-        return tqdm(total=total, desc=desc, unit="step", leave=False, file=sys.stderr)
-    except ImportError:  # pragma: no cover
-        class _Null:
-            def update(self, n=1):
-                pass
-
-            def set_description_str(self, s):
-                pass
-
-            def close(self):
-                pass
-
-        return _Null()
-
-
-def machine_line() -> str:
-    cpu = platform.processor() or platform.machine()
-    try:
-        with open("/proc/cpuinfo") as fh:
-            for line in fh:
-                if line.startswith("model name"):
-                    cpu = line.split(":", 1)[1].strip()
-                    break
-    except OSError:
-        pass
-    return (f"{time.strftime('%Y-%m-%d %H:%M')}, {platform.node()}, {cpu}, {os.cpu_count()} cores, "
-            f"{platform.system()} {platform.release()}, Python {platform.python_version()}")
-
-
-def command_line(argv) -> str:
-    rest = list(argv) if argv is not None else sys.argv[1:]
-    return " ".join([os.path.relpath(sys.executable), os.path.relpath(sys.argv[0]), *rest])
 
 
 def run_once(scenario, cfg: ControllerConfig, plant_name: str, bar=None):
@@ -139,7 +100,7 @@ def main(argv=None) -> int:
     sys.stdout.flush()
     failures = []
     total = int(sum(round(s.run.duration_s / cfg.model.sample_time_s) for s in scenarios)) * len(args.plants) * args.repeats
-    bar = _progress(total, "closed loop")
+    bar = progress(total, "closed loop")
     for scen in scenarios:
         for plant_name in args.plants:
             logs, rtfs, steps_wall = [], [], []

@@ -38,54 +38,15 @@ from __future__ import annotations
 
 import argparse
 import os
-import platform
 import sys
 import tempfile
-import time
 
 import numpy as np
 
 from pcmpc.config import ControllerConfig, SolverConfig
 from pcmpc.sim.instances import KINDS, make_instances
 from pcmpc.solver import PanocSolver
-
-
-def _progress(total, desc):
-    try:
-        from tqdm import tqdm
-
-        return tqdm(total=total, desc=desc, leave=False, file=sys.stderr)
-    except ImportError:  # pragma: no cover
-        class _Null:
-            def update(self, n=1):
-                pass
-
-            def set_postfix_str(self, s):
-                pass
-
-            def close(self):
-                pass
-
-        return _Null()
-
-
-def machine_line() -> str:
-    cpu = platform.processor() or platform.machine()
-    try:
-        with open("/proc/cpuinfo") as fh:
-            for line in fh:
-                if line.startswith("model name"):
-                    cpu = line.split(":", 1)[1].strip()
-                    break
-    except OSError:
-        pass
-    return (f"{time.strftime('%Y-%m-%d %H:%M')}, {platform.node()}, {cpu}, {os.cpu_count()} cores, "
-            f"{platform.system()} {platform.release()}, Python {platform.python_version()}")
-
-
-def command_line(argv) -> str:
-    rest = list(argv) if argv is not None else sys.argv[1:]
-    return " ".join([os.path.relpath(sys.executable), os.path.relpath(sys.argv[0]), *rest])
+from _common import command_line, machine_line, progress  # noqa: E402  (bench/ is on sys.path)
 
 
 def versions() -> str:
@@ -128,7 +89,7 @@ def run(n: int, instances, args) -> dict:
     rows = {name: [] for name in solvers}
     fast = [name for name in solvers if name != "IPOPT"]
     total = sum(len(instances) * reps for _, reps in solvers.values())
-    bar = _progress(total, f"N={n}")
+    bar = progress(total, f"N={n}")
     for inst in instances:
         prob = inst.problem(cfg)
         results = {name: [] for name in solvers}

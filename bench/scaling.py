@@ -29,8 +29,6 @@ exponent <= 1 means at most linear growth.
 from __future__ import annotations
 
 import argparse
-import os
-import platform
 import sys
 import time
 
@@ -41,43 +39,9 @@ from pcmpc.problem import Problem
 from pcmpc.sim.instances import KINDS, make_instance
 from pcmpc.sim.lidar import LidarConfig
 from pcmpc.solver import PanocSolver
+from _common import command_line, machine_line, progress  # noqa: E402  (bench/ is on sys.path)
 
 REDUCTIONS = ("on", "off")
-
-
-def _progress(total, desc):
-    try:
-        from tqdm import tqdm
-
-        return tqdm(total=total, desc=desc, leave=False, file=sys.stderr)
-    except ImportError:  # pragma: no cover
-        class _Null:
-            def update(self, n=1):
-                pass
-
-            def close(self):
-                pass
-
-        return _Null()
-
-
-def machine_line() -> str:
-    cpu = platform.processor() or platform.machine()
-    try:
-        with open("/proc/cpuinfo") as fh:
-            for line in fh:
-                if line.startswith("model name"):
-                    cpu = line.split(":", 1)[1].strip()
-                    break
-    except OSError:
-        pass
-    return (f"{time.strftime('%Y-%m-%d %H:%M')}, {platform.node()}, {cpu}, {os.cpu_count()} cores, "
-            f"{platform.system()} {platform.release()}, Python {platform.python_version()}")
-
-
-def command_line(argv) -> str:
-    rest = list(argv) if argv is not None else sys.argv[1:]
-    return " ".join([os.path.relpath(sys.executable), os.path.relpath(sys.argv[0]), *rest])
 
 
 def config_for(n: int, reduction: str, method: str) -> ControllerConfig:
@@ -149,7 +113,7 @@ def main(argv=None) -> int:
     sys.stdout.flush()
     per_config = {}
     total = len(args.horizons) * len(KINDS) * args.instances * args.repeats * len(args.points) * len(REDUCTIONS)
-    bar = _progress(total, "scaling")
+    bar = progress(total, "scaling")
     for n in args.horizons:
         res = run_horizon(n, args, bar)
         for red in REDUCTIONS:
