@@ -43,7 +43,7 @@ def _synthetic_log(steps: int = 40, world: World | None = None) -> RunLog:
     d = np.array([np.linalg.norm(ring - p[:2], axis=1).min() for p in pos])
     status = ["optimal"] * steps
     status[steps // 3] = "safe_suboptimal"
-    status[steps // 2] = "unsafe"
+    status[steps // 2] = "recovery"
     solve = 1e-3 * (0.5 + np.abs(np.sin(np.arange(steps))))
     return RunLog(
         time_s=t,
@@ -257,7 +257,7 @@ def test_plot_solve_time(tmp_path, log):
     assert any(s.startswith("mean") for s in labels) and any(s.startswith("peak") for s in labels)
     assert any("T_s = 100 ms" in s for s in labels)
     assert any(s.startswith("safe_suboptimal (1 step)") for s in labels)
-    assert any(s.startswith("unsafe (1 step)") for s in labels)
+    assert any(s.startswith("recovery (1 step)") for s in labels)
 
 
 def test_plot_run_and_gif(tmp_path, log):

@@ -63,7 +63,7 @@ _PREDICTION = "magenta"  # stands out against the viridis path and the grey map
 _SAFETY = "tab:red"
 _STATUS_STYLE = {  # non-optimal CommandStatus values -> marker style in the solve-time plot
     "safe_suboptimal": dict(marker="^", color="tab:orange"),
-    "unsafe": dict(marker="X", color="tab:red"),
+    "recovery": dict(marker="X", color="tab:red"),
     "fallback": dict(marker="s", color="black"),
 }
 _CLOUD_CHOICES = ("sampled", "all", "last", "none")

@@ -1324,7 +1324,7 @@ def summarize(records: Sequence[Mapping[str, Any]], by: Sequence[str] = ("set", 
             for s, c in (r.get("status_counts") or {}).items():
                 counts[s] = counts.get(s, 0) + int(c)
         row["steps"] = int(steps.sum())
-        for s in ("safe_suboptimal", "unsafe", "fallback"):
+        for s in ("safe_suboptimal", "recovery", "fallback"):
             row[f"{s}_steps"] = counts.get(s, 0)
         rows.append(row)
     return rows
@@ -1370,7 +1370,7 @@ _CSV_COLUMNS = (
     "set", "plant", "planner", "config_name", "worlds", "runs", "success", "collision", "stuck", "timeout", "error",
     "success_rate", "collision_rate", "stuck_rate", "timeout_rate", "mean_score", "mean_time_s",
     "min_true_distance_m", "solve_mean_ms", "solve_p95_ms", "solve_max_ms", "steps",
-    "safe_suboptimal_steps", "unsafe_steps", "fallback_steps",
+    "safe_suboptimal_steps", "recovery_steps", "fallback_steps",
 )
 
 
@@ -1390,7 +1390,7 @@ def summary_markdown(rows: Sequence[Mapping[str, Any]], analysis: Sequence[Mappi
     """The summary rows (and the BARN metric analysis) as Markdown tables."""
     buf = io.StringIO()
     buf.write("| set | plant | planner | config | runs | success | collision | stuck | timeout | error "
-              "| mean score | mean time (s) | min clearance (m) | solve mean / p95 / max (ms) | unsafe / fallback steps |\n")
+              "| mean score | mean time (s) | min clearance (m) | solve mean / p95 / max (ms) | recovery / fallback steps |\n")
     buf.write("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n")
     for r in rows:
         n = r["runs"]
@@ -1399,7 +1399,7 @@ def summary_markdown(rows: Sequence[Mapping[str, Any]], analysis: Sequence[Mappi
             f"| {_pct(r['collision'], n)} | {_pct(r['stuck'], n)} | {_pct(r['timeout'], n)} | {r['error']} "
             f"| {_fmt(r['mean_score'])} | {_fmt(r['mean_time_s'], 1)} | {_fmt(r['min_true_distance_m'])} "
             f"| {_fmt(r['solve_mean_ms'], 2)} / {_fmt(r['solve_p95_ms'], 2)} / {_fmt(r['solve_max_ms'], 1)} "
-            f"| {r['unsafe_steps']} / {r['fallback_steps']} |\n"
+            f"| {r['recovery_steps']} / {r['fallback_steps']} |\n"
         )
     if analysis:
         buf.write("\nBARN difficulty metrics vs failure (per world; point-biserial r, two-sided p; AUC of the "
