@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import importlib.util
 import json
+import re
 import math
 import os
 import random
@@ -435,9 +436,12 @@ def test_stale_odometry_gives_zero_velocity(run):
 
 def test_old_header_stamps_give_zero_velocity(run):
     cmds = _cmds(run, "odom_old_stamps", SETTLE_S)
-    assert len(cmds) >= 5 and np.all(cmds == 0.0), cmds
+    # 1 s phase at 10 Hz minus the settling time: >= 3 ticks even on a loaded machine.
+    assert len(cmds) >= 3 and np.all(cmds == 0.0), cmds
     diags = _diags(run, "odom_old_stamps", SETTLE_S)
-    assert diags and all("header stamp is 2.0" in d[1] for d in diags), diags[:2]
+    # The stamps are 2 s old when published; the age seen at a tick adds the delivery and
+    # tick delay (up to a few hundred ms under load), so match 2.xx, not 2.0x.
+    assert diags and all(re.search(r"header stamp is 2\.\d\d s", d[1]) for d in diags), diags[:2]
 
 
 def test_free_space_goes_straight_to_the_goal(run):

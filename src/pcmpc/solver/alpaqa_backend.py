@@ -62,6 +62,7 @@ import contextlib
 import datetime
 import hashlib
 import os
+import sys
 import tempfile
 import time
 
@@ -84,11 +85,38 @@ def _capacity(points: int) -> int:
 
 
 @contextlib.contextmanager
+def _build_lock():
+    """Hold an exclusive lock on alpaqa's cache directory: alpaqa compiles every problem
+    in one shared CMake build directory and indexes them in one shelve file, so two
+    processes compiling at once (a test run beside a benchmark) would break each other."""
+    from alpaqa.cache import get_alpaqa_cache_dir
+
+    try:
+        import fcntl
+    except ImportError:  # pragma: no cover - not POSIX
+        yield
+        return
+    cache = get_alpaqa_cache_dir()
+    os.makedirs(cache, exist_ok=True)
+    with open(os.path.join(cache, ".pcmpc-build.lock"), "w") as fh:
+        fcntl.flock(fh, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(fh, fcntl.LOCK_UN)
+
+
+@contextlib.contextmanager
 def _quiet():
     """Send file descriptors 1 and 2 (CMake, Ninja, the compiler, alpaqa's "Loading"
-    line) to a log; on an error, the log's tail goes into the exception."""
-    import sys
+    line) to a log, under the build lock; on an error, the log's tail goes into the
+    exception."""
+    with _build_lock(), _redirected():
+        yield
 
+
+@contextlib.contextmanager
+def _redirected():
     sys.stdout.flush()
     sys.stderr.flush()
     saved = os.dup(1), os.dup(2)
@@ -128,8 +156,10 @@ class AlpaqaSolver:
     metres, that ALMParams.dual_tolerance (δ, m^2) is set to. structure: "instance" or
     "parametric". capacity: for "parametric", a fixed number of point slots (one
     compiled problem for every cloud up to that size; larger clouds raise ValueError);
-    default: the cloud size rounded up to a power of two (>= 64). alm_params / panoc_params / lbfgs_params: overrides of alpaqa's other
-    defaults (dicts), empty by default.
+    default: the cloud size rounded up to a power of two (>= 64). alm_params /
+    panoc_params / lbfgs_params: overrides of alpaqa's other defaults (dicts), empty by
+    default. ``prepare(problem)`` builds ahead of ``solve`` (keeps compiling out of a
+    timed loop). Compiling holds a lock on alpaqa's cache directory (shared by processes).
     """
 
     def __init__(

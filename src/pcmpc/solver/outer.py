@@ -4,7 +4,9 @@ Penalty (OpEn's penalty method, the paper's solver): minimise f + penalty term w
 then, while some predicted position is closer than d - constraint_tolerance_m to a point,
 multiply c by penalty_update_factor and solve again from the last solution. The inner
 tolerance starts at initial_tolerance and shrinks by tolerance_update_factor per outer
-iteration; once feasible, one more solve polishes to the target tolerance.
+iteration; once feasible, further solves at the same penalty polish to the target
+tolerance (also after an inner solve stopped at its iteration cap), within
+max_outer_iterations solves in all and the deadline.
 
 ALM: the same inner problem with per-pair multipliers y >= 0 on g <= 0,
 y <- max(0, y + c g) after each inner solve; c grows only when the violation did not
@@ -99,7 +101,7 @@ def outer_kernel(
             best_u[i] = u[i]
         best_f = f0
         has_best = True
-    polished = False
+    polishes = 0
     stalled = 0
     updates = 0
     while True:
@@ -142,13 +144,17 @@ def outer_kernel(
             break
         inner_ok = code == STATUS_CONVERGED
         if violation <= cons_tol:
-            if inner_ok and inner_tol > tol and not polished and monotonic_ns() < deadline_ns:
-                # Feasible but solved loosely: one more solve at the same penalty, to the
-                # final tolerance (not counted against max_outer).
+            if inner_ok and inner_tol <= tol:
+                status = _OUT_CONVERGED
+                break
+            # Feasible but solved loosely, or the inner cap was hit: continue at the same
+            # penalty to the final tolerance while solves and time remain (these polishing
+            # solves count against max_outer like penalty updates).
+            if polishes + updates + 1 < max_outer and monotonic_ns() < deadline_ns:
                 inner_tol = tol
-                polished = True
+                polishes += 1
                 continue
-            status = _OUT_CONVERGED if inner_ok and inner_tol <= tol else _OUT_MAX_ITER
+            status = _OUT_MAX_ITER
             break
         stalled = stalled + 1 if violation > 0.9 * prev else 0
         if stalled >= 2:
@@ -156,7 +162,7 @@ def outer_kernel(
             # d of a point): more outer iterations only cost time.
             status = _OUT_INFEASIBLE
             break
-        if updates + 1 >= max_outer:
+        if polishes + updates + 1 >= max_outer:
             status = _OUT_MAX_ITER
             break
         if monotonic_ns() >= deadline_ns:
