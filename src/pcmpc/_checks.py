@@ -4,11 +4,13 @@ messages that name the field and the value."""
 from __future__ import annotations
 
 import math
+from pathlib import Path
 from typing import Any
 
 import numpy as np
+import yaml
 
-__all__ = ["finite_float", "positive_float", "real_array", "vector"]
+__all__ = ["finite_float", "positive_float", "real_array", "vector", "read_yaml"]
 
 
 def finite_float(name: str, value: Any) -> float:
@@ -53,3 +55,19 @@ def vector(name: str, value: Any, size: int) -> np.ndarray:
     if not np.all(np.isfinite(arr)):
         raise ValueError(f"{name} must be finite, got {arr.tolist()}")
     return arr.copy()
+
+
+def read_yaml(path: str | Path, what: str) -> Any:
+    """Parse a YAML file; ValueError "<path>: cannot read <what> (...)" or "<path>: not
+    valid YAML (...)" instead of OSError / UnicodeDecodeError / YAMLError."""
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise ValueError(f"{path}: cannot read {what} ({exc.strerror})") from None
+    except UnicodeDecodeError as exc:
+        raise ValueError(f"{path}: cannot read {what} (not UTF-8 text: {exc.reason})") from None
+    try:
+        return yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        raise ValueError(f"{path}: not valid YAML ({exc})") from None

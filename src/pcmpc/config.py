@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 import yaml
 
-from ._checks import finite_float, positive_float, real_array, vector
+from ._checks import finite_float, positive_float, read_yaml, real_array, vector
 
 __all__ = [
     "ModelConfig",
@@ -377,14 +377,7 @@ def load_config(path: str | Path) -> ControllerConfig:
     Raises ValueError naming the file on unreadable YAML or invalid values.
     """
     path = Path(path)
-    try:
-        text = path.read_text()
-    except OSError as exc:
-        raise ValueError(f"{path}: cannot read config ({exc.strerror})") from None
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        raise ValueError(f"{path}: not valid YAML ({exc})") from None
+    data = read_yaml(path, "config")
     if data is None:
         data = {}
     try:

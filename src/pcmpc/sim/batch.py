@@ -74,6 +74,8 @@ from typing import Any, Callable, Iterable, Mapping, Sequence
 
 import numpy as np
 
+from .._checks import read_yaml
+
 __all__ = [
     "BARN_START_M",
     "BARN_START_YAW_RAD",
@@ -578,15 +580,8 @@ def load_pairs_file(path: str | Path) -> dict[str, list[StartGoal]]:
           - ...
 
     ``yaw`` (rad) defaults to the direction from start to goal. Raises ValueError."""
-    import yaml
-
     p = Path(path)
-    try:
-        data = yaml.safe_load(p.read_text())
-    except OSError as exc:
-        raise ValueError(f"{p}: cannot read pairs file ({exc.strerror})") from None
-    except yaml.YAMLError as exc:
-        raise ValueError(f"{p}: not valid YAML ({exc})") from None
+    data = read_yaml(p, "pairs file")
     if not isinstance(data, dict):
         raise ValueError(f"{p}: must map world names to lists of {{start, goal}}")
     out: dict[str, list[StartGoal]] = {}

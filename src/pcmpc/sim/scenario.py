@@ -29,9 +29,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 
-from .._checks import vector
+from .._checks import read_yaml, vector
 from ..controller import Waypoint
 from .lidar import LidarConfig
 from .runner import FixedWaypoint, RunConfig, WaypointList
@@ -108,12 +107,7 @@ def builtin_scenarios() -> dict[str, Path]:
 def load_scenario(path: str | Path) -> Scenario:
     """Read a scenario YAML. Errors (ValueError) name the file and the key."""
     path = Path(path)
-    try:
-        data = yaml.safe_load(path.read_text())
-    except OSError as exc:
-        raise ValueError(f"{path}: cannot read scenario ({exc.strerror})") from None
-    except yaml.YAMLError as exc:
-        raise ValueError(f"{path}: not valid YAML ({exc})") from None
+    data = read_yaml(path, "scenario")
     if not isinstance(data, dict):
         raise ValueError(f"{path}: a scenario must be a mapping, got {type(data).__name__}")
     unknown = sorted(set(data) - _KEYS)
@@ -199,10 +193,7 @@ def resolve_scenario(name_or_path: str) -> Scenario:
             f"{name_or_path}: no such file and not a built-in scenario (built-in: {', '.join(builtins)})"
         )
     if path.suffix in (".yaml", ".yml"):
-        try:
-            head = yaml.safe_load(path.read_text())
-        except (OSError, yaml.YAMLError) as exc:
-            raise ValueError(f"{path}: cannot read ({exc})") from None
+        head = read_yaml(path, "scenario or world")
         if isinstance(head, dict) and ("start_m" in head or "goal" in head or "waypoints" in head):
             return load_scenario(path)
     world = load_world(path)
