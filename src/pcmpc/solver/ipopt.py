@@ -1,7 +1,8 @@
 """Reference backend: the same OCP solved by IPOPT through CasADi (optional, ``[dev]``).
 
 An independent formulation for tests and benchmarks: the cost is rebuilt from the
-prediction matrices (not from the compiled kernels) and the safety constraints are plain
+prediction matrices (pcmpc.solver._casadi_ocp, shared with the alpaqa backend; not from
+the compiled kernels) and the safety constraints are plain
 inequalities |p_j - o_i|^2 >= d_s^2 (no penalty), for the same steps j = 2..N.
 CasADi is imported lazily so the core does not depend on it.
 """
@@ -12,8 +13,7 @@ import time
 
 import numpy as np
 
-from ..model import prediction_matrices
-from ..problem import FIRST_CONSTRAINED_STEP, Problem
+from ..problem import Problem
 from .result import SolveResult, SolveStatus
 
 __all__ = ["IpoptSolver"]
@@ -38,38 +38,14 @@ class IpoptSolver:
     def solve(self, problem: Problem, warm_start: np.ndarray | None = None, time_budget_s: float | None = None) -> SolveResult:
         import casadi as ca
 
+        from ._casadi_ocp import build_ocp
+
         t_build = time.perf_counter()
         cfg = problem.config
         N = cfg.horizon_steps
-        pred = prediction_matrices(cfg.model, N)
-        u = ca.SX.sym("u", N, 3)
-        v0 = problem.velocity_mps
-        P = ca.DM(pred.position_from_velocity) @ ca.DM(v0.reshape(1, 3)) + ca.DM(pred.position_from_inputs) @ u
-        V = ca.DM(pred.velocity_from_velocity) @ ca.DM(v0.reshape(1, 3)) + ca.DM(pred.velocity_from_inputs) @ u
-        qx = ca.DM(cfg.weights.state_matrix)
-        qu = ca.DM(cfg.weights.input_matrix)
-        qdu = ca.DM(cfg.weights.input_rate_matrix)
-        xref = ca.DM(problem.reference.reshape(1, 6))
-        uref = ca.DM(problem.input_reference_mps.reshape(1, 3))
-        uprev = ca.DM(problem.previous_input_mps.reshape(1, 3))
-        f = 0
-        for j in range(N):
-            e = ca.horzcat(P[j, :], V[j, :]) - xref
-            f += e @ qx @ e.T
-            du = u[j, :] - uref
-            f += du @ qu @ du.T
-            dr = u[j, :] - (uprev if j == 0 else u[j - 1, :])
-            f += dr @ qdu @ dr.T
-        cloud = problem.cloud_m
-        g = []
-        if cloud.shape[0]:
-            ox = ca.DM(cloud[:, 0])
-            oy = ca.DM(cloud[:, 1])
-            for j in range(FIRST_CONSTRAINED_STEP - 1, N):
-                g.append((P[j, 0] - ox) ** 2 + (P[j, 1] - oy) ** 2)
-        gvec = ca.vertcat(*g) if g else ca.SX(0, 1)
-        x = ca.reshape(u.T, 3 * N, 1)  # flat row-major (u_0x, u_0y, u_0z, u_1x, ...)
-        nlp = {"x": x, "f": f, "g": gvec}
+        # Every point at every constrained step (no culling), expanded (SX) graph.
+        ocp = build_ocp(problem, cull=False)
+        nlp = {"x": ocp.x, "f": ocp.f, "g": ocp.g}
         opts = {
             "ipopt.print_level": 0,
             "print_time": False,
@@ -80,10 +56,8 @@ class IpoptSolver:
         if time_budget_s is not None:
             opts["ipopt.max_wall_time"] = float(time_budget_s)
         solver = ca.nlpsol("ref", "ipopt", nlp, opts)
-        lo = np.tile(cfg.limits.lower, N)
-        hi = np.tile(cfg.limits.upper, N)
+        lo, hi, d2 = ocp.lower, ocp.upper, ocp.d2
         x0 = np.zeros(3 * N) if warm_start is None else np.clip(np.asarray(warm_start, float).reshape(-1), lo, hi)
-        d2 = problem.distance_m**2
         self.build_time_s = time.perf_counter() - t_build
         t0 = time.perf_counter()
         sol = solver(x0=x0, lbx=lo, ubx=hi, lbg=d2, ubg=np.inf)
