@@ -10,8 +10,6 @@ table beside ours in Markdown.
 from __future__ import annotations
 
 import argparse
-import os
-import platform
 import time
 from pathlib import Path
 
@@ -24,6 +22,8 @@ from pcmpc.sim.metrics import run_metrics, write_metrics
 from pcmpc.sim.plants import KinematicPlant, QuadrotorPlant
 from pcmpc.sim.runner import run_closed_loop
 from pcmpc.sim.scenario import builtin_scenarios, load_scenario
+
+from _common import machine_line  # noqa: E402  (bench/ is on sys.path)
 
 # SPEC.md, "Evaluation in the paper": max violation of d_s (m), solve time avg / peak (ms).
 PAPER = {"A": (0.07, 34, 88), "B": (0.03, 53, 155), "C": (0.03, 55, 155)}
@@ -51,7 +51,7 @@ def main(argv=None) -> int:
             if not args.no_figures:
                 plot_run(log, out, gif=(name == "A"))
             rows.append((name, plant_name, scen.expect, m))
-    print(f"# paper scenarios — {time.strftime('%Y-%m-%d')}, {platform.node()}, {os.cpu_count()} cores")
+    print(f"# paper scenarios — {machine_line()}")
     print()
     print("| scenario | source | outcome | max violation of d_s (m) | min distance (m) | solve time mean / p95 / max (ms) | time (s) | real-time factor |")
     print("| --- | --- | --- | --- | --- | --- | --- | --- |")

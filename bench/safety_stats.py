@@ -16,13 +16,14 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 from tqdm import tqdm
+
+from _common import machine_line  # noqa: E402  (bench/ is on sys.path)
 
 
 def one_run(args: tuple[int, str, float]) -> dict:
@@ -62,7 +63,7 @@ def main(argv=None) -> int:
             for r in results:
                 f.write(json.dumps(r) + "\n")
     d_s = results[0]["safety_distance_m"]
-    print(f"# safety statistics — {time.strftime('%Y-%m-%d')}, {platform.node()}, {os.cpu_count()} cores; "
+    print(f"# safety statistics — {machine_line()}; "
           f"{args.worlds} random worlds, lidar noise {args.lidar_noise} m; {wall:.0f} s wall")
     print()
     print("| plant | runs | collisions | reached | stuck | timeout | min true dist. min / p1 / p5 / median (m) | "

@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import platform
 import sys
 import time
 import tracemalloc
@@ -27,6 +26,8 @@ from pcmpc import BackupController
 from pcmpc.sim.lidar import Lidar, LidarConfig
 from pcmpc.sim.plants import KinematicPlant
 from pcmpc.sim.random_worlds import random_world
+
+from _common import command_line, machine_line  # noqa: E402  (bench/ is on sys.path)
 
 
 def rss_mib() -> float:
@@ -85,8 +86,8 @@ def main(argv=None) -> int:
                     break
     wall = time.perf_counter() - t0
     solve = solve_ms[:step]
-    print(f"# soak — {time.strftime('%Y-%m-%d')}, {platform.node()}, {os.cpu_count()} cores, Python {platform.python_version()}")
-    print(f"# command: soak.py {' '.join(argv or sys.argv[1:])}")
+    print(f"# soak — {machine_line()}")
+    print(f"# command: {command_line(argv)}")
     print()
     print("| steps | episodes | wall s | errors | non-finite | statuses | solve ms mean / p99 / max |")
     print("| --- | --- | --- | --- | --- | --- | --- |")

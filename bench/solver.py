@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import platform
 import subprocess
 import sys
 import tempfile
@@ -30,23 +29,18 @@ from pcmpc.config import ControllerConfig, SolverConfig
 from pcmpc.sim.instances import KINDS, make_instances
 from pcmpc.solver import PanocSolver
 
-
-def _progress(iterable, desc):
-    try:
-        from tqdm import tqdm
-
-        return tqdm(iterable, desc=desc, leave=False, file=sys.stderr)
-    except ImportError:  # pragma: no cover
-        return iterable
+from _common import command_line, machine_line, progress  # noqa: E402  (bench/ is on sys.path)
 
 
 def run_solver(name, solver_factory, instances, cfg, repeats):
     solver = solver_factory(cfg)
     rows = []
-    for inst in _progress(instances, name):
-        prob = inst.problem(cfg)
-        results = [solver.solve(prob) for _ in range(repeats)]
-        rows.append((inst, results))
+    with progress(len(instances), name) as bar:
+        for inst in instances:
+            prob = inst.problem(cfg)
+            results = [solver.solve(prob) for _ in range(repeats)]
+            rows.append((inst, results))
+            bar.update(1)
     return rows
 
 
@@ -92,9 +86,8 @@ def main(argv=None) -> int:
     ap.add_argument("--no-cold-start", action="store_true")
     args = ap.parse_args(argv)
 
-    print(f"# pcmpc solver benchmark — {time.strftime('%Y-%m-%d')}, {platform.node()}, "
-          f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}")
-    print(f"# command: {' '.join([os.path.basename(sys.argv[0])] + (argv or sys.argv[1:]))}")
+    print(f"# pcmpc solver benchmark — {machine_line()}")
+    print(f"# command: {command_line(argv)}")
     methods = {
         "pcmpc penalty (default)": lambda cfg: PanocSolver(cfg.solver, cfg.horizon_steps),
         "pcmpc ALM": lambda cfg: PanocSolver(SolverConfig(method="alm"), cfg.horizon_steps),
