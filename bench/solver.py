@@ -1,8 +1,10 @@
-"""Solver benchmark: pcmpc (PANOC + penalty / ALM) against IPOPT on seeded instances.
+"""Solver benchmark: pcmpc (PANOC + penalty / ALM, L-BFGS / Newton / Gauss-Newton
+directions) against IPOPT on seeded instances.
 
 Instances: pcmpc.sim.instances (cylinder ahead, wall, corridor with baffles), all 360
 lidar points, solved from a cold start (zero inputs) as the paper's tables would.
-Every configuration runs on the same instances in the same process, side by side.
+Every configuration runs on the same instances in the same process, side by side: the
+pcmpc configurations interleaved per instance and repeat, so machine noise hits all alike.
 
     .venv/bin/python bench/solver.py                    # N = 20 and 40, 20 instances per kind
     .venv/bin/python bench/solver.py --instances 5 --no-ipopt
@@ -33,13 +35,24 @@ from _common import command_line, machine_line, progress  # noqa: E402  (bench/ 
 
 
 def run_solver(name, solver_factory, instances, cfg, repeats):
-    solver = solver_factory(cfg)
-    rows = []
-    with progress(len(instances), name) as bar:
+    """One solver over all instances (used for IPOPT, which is too slow to interleave)."""
+    return run_interleaved({name: solver_factory}, instances, cfg, repeats, name)[name]
+
+
+def run_interleaved(factories, instances, cfg, repeats, label):
+    """Every solver on every instance, interleaved per instance and repeat (so that machine
+    noise hits all alike). Returns {name: [(instance, [results])]}."""
+    solvers = {name: f(cfg) for name, f in factories.items()}
+    rows = {name: [] for name in solvers}
+    with progress(len(instances), label) as bar:
         for inst in instances:
             prob = inst.problem(cfg)
-            results = [solver.solve(prob) for _ in range(repeats)]
-            rows.append((inst, results))
+            results = {name: [] for name in solvers}
+            for _ in range(repeats):
+                for name, solver in solvers.items():
+                    results[name].append(solver.solve(prob))
+            for name in solvers:
+                rows[name].append((inst, results[name]))
             bar.update(1)
     return rows
 
@@ -88,13 +101,22 @@ def main(argv=None) -> int:
 
     print(f"# pcmpc solver benchmark — {machine_line()}")
     print(f"# command: {command_line(argv)}")
+    default = SolverConfig()
     methods = {
-        "pcmpc penalty (default)": lambda cfg: PanocSolver(cfg.solver, cfg.horizon_steps),
-        "pcmpc ALM": lambda cfg: PanocSolver(SolverConfig(method="alm"), cfg.horizon_steps),
-        "pcmpc penalty, paper-like c0=1, x1.75": lambda cfg: PanocSolver(
-            SolverConfig(initial_penalty=1.0, penalty_update_factor=1.75), cfg.horizon_steps
+        f"pcmpc default ({default.method.value}, {default.direction.value})": lambda cfg: PanocSolver(
+            cfg.solver, cfg.horizon_steps
         ),
     }
+    for method in ("penalty", "alm"):
+        for direction in ("lbfgs", "newton", "gauss_newton"):
+            if (method, direction) == (default.method.value, default.direction.value):
+                continue
+            methods[f"pcmpc {method}, {direction}"] = (
+                lambda cfg, m=method, d=direction: PanocSolver(SolverConfig(method=m, direction=d), cfg.horizon_steps)
+            )
+    methods["pcmpc penalty, lbfgs, paper-like c0=1, x1.75"] = lambda cfg: PanocSolver(
+        SolverConfig(initial_penalty=1.0, penalty_update_factor=1.75, direction="lbfgs"), cfg.horizon_steps
+    )
     print()
     print("| solver | N | kind | median ms | p95 ms | max ms | median iters | max viol. mm | worst cost / IPOPT | converged |")
     print("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
@@ -109,8 +131,7 @@ def main(argv=None) -> int:
             rows = run_solver(f"IPOPT N={n}", lambda cfg: IpoptSolver(), instances, cfg, 1)
             ref_costs = {(i.kind, i.seed): rs[0].cost for i, rs in rows}
             table["IPOPT (CasADi, exact Hessian)"] = summarise(rows, ref_costs)
-        for name, factory in methods.items():
-            rows = run_solver(f"{name} N={n}", factory, instances, cfg, args.repeats)
+        for name, rows in run_interleaved(methods, instances, cfg, args.repeats, f"pcmpc N={n}").items():
             table[name] = summarise(rows, ref_costs)
         for name, per_kind in table.items():
             for kind, s in per_kind.items():

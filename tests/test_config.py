@@ -5,6 +5,7 @@ import pytest
 
 from pcmpc.config import (
     ControllerConfig,
+    InnerDirection,
     InputLimits,
     ModelConfig,
     OuterMethod,
@@ -29,6 +30,7 @@ def test_defaults_are_the_papers_values():
     # N = 20 steps of 0.1 s = 2 s of prediction.
     assert cfg.horizon_steps * cfg.model.sample_time_s == pytest.approx(2.0)
     assert cfg.solver.method is OuterMethod.PENALTY
+    assert cfg.solver.direction is InnerDirection.NEWTON
 
 
 @pytest.mark.parametrize(
@@ -51,6 +53,8 @@ def test_defaults_are_the_papers_values():
         (lambda: ControllerConfig(horizon_steps=2.5), "controller.horizon_steps", "2.5"),
         (lambda: SolverConfig(lbfgs_memory=-1), "solver.lbfgs_memory", "-1"),
         (lambda: SolverConfig(method="newton"), "solver.method", "newton"),
+        (lambda: SolverConfig(direction="bfgs"), "solver.direction", "bfgs"),
+        (lambda: SolverConfig(direction=None), "solver.direction", "None"),
         (lambda: SolverConfig(penalty_update_factor=0.5), "solver.penalty_update_factor", "0.5"),
         (lambda: SolverConfig(initial_penalty=0), "solver.initial_penalty", "0"),
         (lambda: SolverConfig(time_budget_s=float("inf")), "solver.time_budget_s", "inf"),
@@ -80,7 +84,7 @@ def test_yaml_round_trip(tmp_path):
     cfg = ControllerConfig(
         horizon_steps=30,
         safety=SafetyConfig(distance_m=0.4),
-        solver=SolverConfig(method="alm", initial_penalty=10.0),
+        solver=SolverConfig(method="alm", direction="gauss_newton", initial_penalty=10.0),
         weights=WeightsConfig(state=(1, 1, 0, 4, 4, 0)),
     )
     path = tmp_path / "c.yaml"

@@ -34,9 +34,10 @@ def ipopt_results():
     return [ip.solve(inst.problem(cfg)) for inst in INSTANCES]
 
 
+@pytest.mark.parametrize("direction", ["lbfgs", "newton", "gauss_newton"])
 @pytest.mark.parametrize("method", ["penalty", "alm"])
-def test_against_ipopt(ipopt_results, method):
-    cfg = ControllerConfig(solver=SolverConfig(method=method))
+def test_against_ipopt(ipopt_results, method, direction):
+    cfg = ControllerConfig(solver=SolverConfig(method=method, direction=direction))
     solver = PanocSolver(cfg.solver, cfg.horizon_steps)
     constrained = 0
     for inst, ref in zip(INSTANCES, ipopt_results):

@@ -28,6 +28,7 @@ __all__ = [
     "SafetyConfig",
     "CloudConfig",
     "OuterMethod",
+    "InnerDirection",
     "Fallback",
     "SolverConfig",
     "ControllerConfig",
@@ -178,6 +179,15 @@ class InputLimits:
         return np.array(self.upper_mps, dtype=float)
 
 
+def _choice(section: str, name: str, value, cls: type[enum.Enum]):
+    """value as a member of the string enum cls, or a ValueError naming the field."""
+    try:
+        return cls(value)
+    except ValueError:
+        allowed = ", ".join(m.value for m in cls)
+        raise ValueError(f"{section}.{name} must be one of {allowed}, got {value!r}") from None
+
+
 class Fallback(str, enum.Enum):
     """What the controller commands when the solver's answer cannot be used."""
 
@@ -195,11 +205,7 @@ class SafetyConfig:
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "distance_m", _positive("safety", "distance_m", self.distance_m))
-        try:
-            object.__setattr__(self, "fallback", Fallback(self.fallback))
-        except ValueError:
-            allowed = ", ".join(m.value for m in Fallback)
-            raise ValueError(f"safety.fallback must be one of {allowed}, got {self.fallback!r}") from None
+        object.__setattr__(self, "fallback", _choice("safety", "fallback", self.fallback, Fallback))
 
 
 @dataclass(frozen=True)
@@ -233,6 +239,14 @@ class OuterMethod(str, enum.Enum):
     ALM = "alm"  # augmented Lagrangian with per-pair multipliers on  d_s^2 - |p - o|^2 <= 0
 
 
+class InnerDirection(str, enum.Enum):
+    """Direction of PANOC's line search (solver.panoc, solver.newton)."""
+
+    LBFGS = "lbfgs"  # L-BFGS on the fixed-point residual (the paper's / OpEn's PANOC)
+    NEWTON = "newton"  # exact Hessian on the free inputs (Riccati), Gauss-Newton when indefinite
+    GAUSS_NEWTON = "gauss_newton"  # Gauss-Newton Hessian on the free inputs (Riccati)
+
+
 @dataclass(frozen=True)
 class SolverConfig:
     """PANOC (inner) inside a penalty or augmented-Lagrangian method (outer).
@@ -241,7 +255,9 @@ class SolverConfig:
       of the cost gradient, for the last inner solve. initial_tolerance: the first inner
       solve's (a penalty that will grow needs no precise solve); each outer iteration
       multiplies it by tolerance_update_factor, down to tolerance. constraint_tolerance_m: the outer loop stops when no predicted
-      position is closer than d_s - this to any point. lbfgs_memory: pairs kept by L-BFGS.
+      position is closer than d_s - this to any point. direction: PANOC's direction
+      (InnerDirection): L-BFGS as in the paper, or the structured Newton / Gauss-Newton
+      direction on the free inputs. lbfgs_memory: pairs kept by L-BFGS.
     max_inner_iterations / max_outer_iterations: caps. initial_penalty, penalty_update_factor:
       c_0 and the factor c grows by at each outer iteration. time_budget_s: wall-clock budget
       of one solve, enforced inside the inner loop (default: half the 0.1 s sample time).
@@ -252,6 +268,7 @@ class SolverConfig:
     """
 
     method: OuterMethod = OuterMethod.PENALTY
+    direction: InnerDirection = InnerDirection.NEWTON
     tolerance: float = 1e-2
     initial_tolerance: float = 1e-1
     tolerance_update_factor: float = 0.1
@@ -267,12 +284,8 @@ class SolverConfig:
 
     def __post_init__(self) -> None:
         o = "solver"
-        try:
-            method = OuterMethod(self.method)
-        except ValueError:
-            allowed = ", ".join(m.value for m in OuterMethod)
-            raise ValueError(f"solver.method must be one of {allowed}, got {self.method!r}") from None
-        object.__setattr__(self, "method", method)
+        object.__setattr__(self, "method", _choice(o, "method", self.method, OuterMethod))
+        object.__setattr__(self, "direction", _choice(o, "direction", self.direction, InnerDirection))
         object.__setattr__(self, "tolerance", _positive(o, "tolerance", self.tolerance))
         object.__setattr__(self, "initial_tolerance", _positive(o, "initial_tolerance", self.initial_tolerance))
         tuf = _positive(o, "tolerance_update_factor", self.tolerance_update_factor)

@@ -46,6 +46,7 @@ __all__ = [
     "Problem",
     "reach_radii",
     "neighbour_lists",
+    "neighbour_list_at",
     "cost_grad_kernel",
     "rollout_kernel",
     "step_min_r2_kernel",
@@ -72,6 +73,28 @@ def rollout_kernel(u, v0, dyn, P, V):  # pragma: no cover - compiled
         for ax in range(3):
             P[k + 1, ax] = P[k, ax] + t * V[k, ax]
             V[k + 1, ax] = V[k, ax] + a * (kv * u[3 * k + ax] - V[k, ax])
+
+
+@nb.njit(cache=True, nogil=True)
+def neighbour_list_at(j, px, py, cloud, counts, nb_idx, nb_meta, r_list2, margin2):  # pragma: no cover
+    """Length of step j's neighbour list (nb_idx[j, :length]) for p_j = (px, py), rebuilt
+    from cloud[:counts[j]] when p_j left the list's margin or the list is invalid (see
+    cost_grad_kernel)."""
+    cnt = int(nb_meta[j, 2])
+    mx = px - nb_meta[j, 0]
+    my = py - nb_meta[j, 1]
+    if cnt < 0 or mx * mx + my * my > margin2:
+        cnt = 0
+        for i in range(counts[j]):
+            dx = px - cloud[i, 0]
+            dy = py - cloud[i, 1]
+            if dx * dx + dy * dy <= r_list2:
+                nb_idx[j, cnt] = i
+                cnt += 1
+        nb_meta[j, 0] = px
+        nb_meta[j, 1] = py
+        nb_meta[j, 2] = cnt
+    return cnt
 
 
 @nb.njit(cache=True, nogil=True)
@@ -133,20 +156,7 @@ def cost_grad_kernel(
     for j in range(2, n + 1):
         px = P[j, 0]
         py = P[j, 1]
-        cnt = int(nb_meta[j, 2])
-        mx = px - nb_meta[j, 0]
-        my = py - nb_meta[j, 1]
-        if cnt < 0 or mx * mx + my * my > margin2:
-            cnt = 0
-            for i in range(counts[j]):
-                dx = px - cloud[i, 0]
-                dy = py - cloud[i, 1]
-                if dx * dx + dy * dy <= r_list2:
-                    nb_idx[j, cnt] = i
-                    cnt += 1
-            nb_meta[j, 0] = px
-            nb_meta[j, 1] = py
-            nb_meta[j, 2] = cnt
+        cnt = neighbour_list_at(j, px, py, cloud, counts, nb_idx, nb_meta, r_list2, margin2)
         gx = 0.0
         gy = 0.0
         for k in range(cnt):

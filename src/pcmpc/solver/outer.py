@@ -26,7 +26,7 @@ import time
 import numba as nb
 import numpy as np
 
-from ..config import OuterMethod, SolverConfig
+from ..config import InnerDirection, OuterMethod, SolverConfig
 from ..problem import (
     FIRST_CONSTRAINED_STEP,
     Problem,
@@ -37,7 +37,8 @@ from ..problem import (
     step_min_r2_kernel,
 )
 from .clock import HAVE_KERNEL_CLOCK, NEVER_NS, monotonic_ns
-from .panoc import STATUS_CONVERGED, STATUS_DEADLINE, STATUS_NOT_FINITE, WORK_ROWS, panoc_kernel
+from .newton import DIRECTION_GAUSS_NEWTON, DIRECTION_LBFGS, DIRECTION_NEWTON, NewtonWork
+from .panoc import STATS_SIZE, STATUS_CONVERGED, STATUS_DEADLINE, STATUS_NOT_FINITE, WORK_ROWS, panoc_kernel
 from .result import SolveResult, SolveStatus
 
 __all__ = ["PanocSolver"]
@@ -50,6 +51,11 @@ _STATUS = {
     _OUT_NOT_FINITE: SolveStatus.NOT_FINITE,
     _OUT_DEADLINE: SolveStatus.DEADLINE,
     _OUT_INFEASIBLE: SolveStatus.INFEASIBLE,
+}
+_DIRECTION = {
+    InnerDirection.LBFGS: DIRECTION_LBFGS,
+    InnerDirection.NEWTON: DIRECTION_NEWTON,
+    InnerDirection.GAUSS_NEWTON: DIRECTION_GAUSS_NEWTON,
 }
 # Indices into the settings vector of outer_kernel.
 _TOL, _TOL0, _TOL_FACTOR, _CONS_TOL, _C0, _RHO, _CMAX, _DIST, _MARGIN = range(9)
@@ -74,6 +80,7 @@ def outer_kernel(
     u, lo, hi, v0, xref, uref, uprev, qx, qu, qdu, dyn, cloud, counts, no_counts, d2, gs,
     y, use_alm, no_y, nb_idx, nb_meta, settings, max_inner, max_outer, deadline_ns,
     W, S, Yb, rho_buf, alpha_buf, P, V, LP, LV, stats, r2_steps, grad, best_u,
+    direction, H2, gain, feed, Pm, pv, scratch, free, svec,
 ):  # pragma: no cover - compiled
     """Penalty / ALM loop around panoc_kernel; u (3N,) in place. Returns
     (status code, inner iterations, inner solves, last residual, violation (m), final c)."""
@@ -122,6 +129,7 @@ def outer_kernel(
             u, lo, hi, v0, xref, uref, uprev, qx, qu, qdu, dyn, cloud, counts, d2, gs, c, y, use_alm,
             nb_idx, nb_meta, r_list * r_list, margin * margin, inner_tol, max_inner, deadline_ns,
             W, S, Yb, rho_buf, alpha_buf, P, V, LP, LV, stats,
+            direction, H2, gain, feed, Pm, pv, scratch, free, svec,
         )
         total += it
         finite = True
@@ -214,9 +222,11 @@ class PanocSolver:
         self._no_counts = np.zeros(N + 1, dtype=np.int64)
         self._no_y = np.zeros((1, 1))
         self._nb_idx, self._nb_meta = neighbour_lists(N, 1)
+        self._newton = NewtonWork(N)
         self._box: tuple = (None, None, None)
-        #: cumulative PANOC counters: gamma halvings, tau = 0 steps, tau = 1 steps, rejected pairs
-        self.stats = np.zeros(4, dtype=np.int64)
+        #: cumulative PANOC counters: gamma halvings, tau = 0 steps, tau = 1 steps, rejected
+        #: L-BFGS pairs, exact-Hessian Newton directions, Gauss-Newton directions, evaluations
+        self.stats = np.zeros(STATS_SIZE, dtype=np.int64)
         self._warm_up()
 
     def _warm_up(self) -> None:
@@ -278,6 +288,7 @@ class PanocSolver:
             st.max_outer_iterations, deadline_ns,
             self._W, self._S, self._Y, self._rho, self._alpha, self._P, self._V, self._LP, self._LV,
             self.stats, self._r2_steps, self._grad, self._best,
+            _DIRECTION[st.direction], *self._newton.arrays(),
         )
         if np.all(np.isfinite(u)):
             f, _ = _cost_and_violation(

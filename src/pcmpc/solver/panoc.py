@@ -3,7 +3,9 @@
 Minimises psi(u) = f(u) + safety term over the input box, with
   * the forward-backward step  u_bar = Pi_box(u - gamma grad psi(u)),  r = u - u_bar;
   * the forward-backward envelope  phi(u) = psi(u) - grad psi(u)^T r + |r|^2 / (2 gamma);
-  * L-BFGS directions d = -H r on the fixed-point residual (pairs s = du, y = dr);
+  * directions d: L-BFGS on the fixed-point residual (pairs s = du, y = dr), or the
+    structured Newton direction of solver.newton (exact / Gauss-Newton Hessian on the
+    inputs the FB step leaves free, by a Riccati recursion);
   * a line search on the FBE over u+ = u - (1 - tau) r + tau d, tau = 1, 1/2, ..., and the
     safe projected-gradient step (tau = 0) when it fails;
   * an adaptive Lipschitz estimate (finite differences to start, doubled whenever the
@@ -21,6 +23,7 @@ import numpy as np
 
 from ..problem import cost_grad_kernel
 from .clock import monotonic_ns
+from .newton import DIRECTION_LBFGS, ENTRY_DEPTH_M, newton_direction_kernel, step_cap_kernel
 
 __all__ = [
     "panoc_kernel",
@@ -35,7 +38,9 @@ STATUS_CONVERGED = 0
 STATUS_MAX_ITER = 1
 STATUS_NOT_FINITE = 2
 STATUS_DEADLINE = 3
-WORK_ROWS = 11
+WORK_ROWS = 13
+#: length of the stats counter array
+STATS_SIZE = 7
 _GAMMA_L = 0.95
 _MAX_LINE_SEARCH = 10
 
@@ -62,6 +67,7 @@ def panoc_kernel(
     u, lo, hi, v0, xref, uref, uprev, qx, qu, qdu, dyn, cloud, counts, d2, gs, c, y, use_y,
     nb_idx, nb_meta, r_list2, margin2,
     tol, max_iter, deadline_ns, W, S, Yb, rho_buf, alpha_buf, P, V, LP, LV, stats,
+    direction, H2, gain, feed, Pm, pv, scratch, free, svec,
 ):  # pragma: no cover - compiled
     """Run PANOC from u (3N,), in place: on return u holds the solution u_bar.
 
@@ -70,9 +76,11 @@ def panoc_kernel(
     W (WORK_ROWS, 3N), S and Yb (memory, 3N), rho_buf and alpha_buf (memory,) are work
     arrays; P, V, LP, LV (N+1, 3) are the cost kernel's; nb_idx, nb_meta, r_list2, margin2
     its neighbour lists (invalidated here: the penalty or multipliers changed since the
-    last call). stats (4,) int64 accumulates
-    [gamma halvings, line searches ending at tau = 0, full steps tau = 1, rejected
-    L-BFGS pairs] for diagnostics. Returns
+    last call). direction: DIRECTION_LBFGS, DIRECTION_NEWTON or DIRECTION_GAUSS_NEWTON
+    (solver.newton); H2 ... svec its work arrays (solver.newton.NewtonWork). stats
+    (STATS_SIZE,) int64 accumulates [gamma halvings, line searches ending at tau = 0, full
+    steps tau = 1, rejected L-BFGS pairs, exact-Hessian directions, Gauss-Newton
+    directions, cost/gradient evaluations] for diagnostics. Returns
     (iterations, |r|_inf / gamma at the last iterate, status code).
     """
     n = u.shape[0]
@@ -88,6 +96,12 @@ def panoc_kernel(
     d = W[8]
     tmp = W[9]
     gtmp = W[10]
+    negr = W[11]
+    gbarnew = W[12]
+    cached = False  # psibar / gbar at u_bar already known (checked in the last line search)
+    psibar = 0.0
+    psibarnew = 0.0
+    newton = direction != DIRECTION_LBFGS
     out = u
     for j in range(nb_meta.shape[0]):
         nb_meta[j, 2] = -1.0
@@ -98,6 +112,7 @@ def panoc_kernel(
         v = u[i]
         tmp[i] = a if v < a else (b if v > b else v)
     # Initial Lipschitz estimate by a finite difference of the gradient.
+    stats[6] += 1
     f, pen, _ = cost_grad_kernel(tmp, v0, xref, uref, uprev, qx, qu, qdu, dyn, cloud, counts, d2, gs, c, y, use_y, nb_idx, nb_meta, r_list2, margin2, grad, P, V, LP, LV)
     psi = f + pen
     if not np.isfinite(psi):
@@ -107,6 +122,7 @@ def panoc_kernel(
         delta = max(1e-6 * abs(tmp[i]), 1e-6)
         unew[i] = tmp[i] + delta
         nd += delta * delta
+    stats[6] += 1
     cost_grad_kernel(unew, v0, xref, uref, uprev, qx, qu, qdu, dyn, cloud, counts, d2, gs, c, y, use_y, nb_idx, nb_meta, r_list2, margin2, gtmp, P, V, LP, LV)
     ng = 0.0
     for i in range(n):
@@ -146,8 +162,11 @@ def panoc_kernel(
         gr = _dot(grad, r)
         rr = _dot(r, r)
         while True:
-            fb, pb, _ = cost_grad_kernel(ubar, v0, xref, uref, uprev, qx, qu, qdu, dyn, cloud, counts, d2, gs, c, y, use_y, nb_idx, nb_meta, r_list2, margin2, gbar, P, V, LP, LV)
-            psibar = fb + pb
+            if not cached:
+                stats[6] += 1
+                fb, pb, _ = cost_grad_kernel(ubar, v0, xref, uref, uprev, qx, qu, qdu, dyn, cloud, counts, d2, gs, c, y, use_y, nb_idx, nb_meta, r_list2, margin2, gbar, P, V, LP, LV)
+                psibar = fb + pb
+            cached = False
             if psibar <= psi - gr + 0.5 * lip * rr + 1e-12 * max(1.0, abs(psi)) or lip > 1e15:
                 break
             lip *= 2.0
@@ -165,7 +184,20 @@ def panoc_kernel(
             break
         fbe = psi - gr + rr / (2.0 * gamma)
         accepted = False
-        if count > 0:
+        have_dir = count > 0
+        tau0 = 1.0
+        if newton:
+            kind = newton_direction_kernel(
+                x, grad, r, lo, hi, gamma, direction, v0, qx, qu, qdu, dyn, cloud, counts, d2, gs, c, y, use_y,
+                nb_idx, nb_meta, r_list2, margin2, P, V, H2, gain, feed, Pm, pv, scratch, free, svec, negr, d,
+            )
+            have_dir = kind > 0
+            if kind > 0:
+                stats[3 + kind] += 1
+                # Start the line search where the step would enter points the model ignores.
+                tau0 = step_cap_kernel(d, dyn, cloud, counts, d2, gs, c, y, use_y, nb_idx, nb_meta, np.sqrt(margin2),
+                                       ENTRY_DEPTH_M, P, LP, LV)
+        elif count > 0:
             # L-BFGS two-loop recursion: d = -H r.
             for i in range(n):
                 d[i] = r[i]
@@ -190,10 +222,12 @@ def panoc_kernel(
                 idx = (idx + 1) % mem
             for i in range(n):
                 d[i] = -d[i]
-            tau = 1.0
+        if have_dir:
+            tau = tau0
             for ls in range(_MAX_LINE_SEARCH):
                 for i in range(n):
                     unew[i] = x[i] - (1.0 - tau) * r[i] + tau * d[i]
+                stats[6] += 1
                 fn, pn, _ = cost_grad_kernel(unew, v0, xref, uref, uprev, qx, qu, qdu, dyn, cloud, counts, d2, gs, c, y, use_y, nb_idx, nb_meta, r_list2, margin2, gnew, P, V, LP, LV)
                 psinew = fn + pn
                 if np.isfinite(psinew):
@@ -207,13 +241,22 @@ def panoc_kernel(
                         gdr += gnew[i] * rn
                     fbenew = psinew - gdr + s2 / (2.0 * gamma)
                     if fbenew <= fbe - sigma * rr:
-                        accepted = True
-                        if ls == 0:
-                            stats[2] += 1
-                        break
+                        # Also require the quadratic upper bound at the new u_bar (as PANOC+
+                        # does): with a local Lipschitz estimate, a long step can reach a region
+                        # of larger curvature where the FBE decrease is spurious (a Newton step
+                        # from a point with no active pair jumps deep into a wall). Its value is
+                        # reused by the next iteration, so this costs no extra evaluation.
+                        stats[6] += 1
+                        fbn, pbn, _ = cost_grad_kernel(ubarnew, v0, xref, uref, uprev, qx, qu, qdu, dyn, cloud, counts, d2, gs, c, y, use_y, nb_idx, nb_meta, r_list2, margin2, gbarnew, P, V, LP, LV)
+                        psibarnew = fbn + pbn
+                        if psibarnew <= psinew - gdr + 0.5 * lip * s2 + 1e-12 * max(1.0, abs(psinew)):
+                            accepted = True
+                            if ls == 0:
+                                stats[2] += 1
+                            break
                 tau *= 0.5
         if not accepted:
-            if count > 0:
+            if have_dir:
                 stats[1] += 1
             # tau = 0: the projected-gradient step, whose value and gradient we already have.
             for i in range(n):
@@ -224,7 +267,7 @@ def panoc_kernel(
             for i in range(n):
                 rnew[i] = unew[i] - ubarnew[i]
         # L-BFGS memory update with the cautious (positive curvature) rule.
-        if mem > 0:
+        if mem > 0 and not newton:
             sy = 0.0
             ss = 0.0
             for i in range(n):
@@ -246,6 +289,11 @@ def panoc_kernel(
             grad[i] = gnew[i]
             ubar[i] = ubarnew[i]
             r[i] = rnew[i]
+        if accepted:
+            for i in range(n):
+                gbar[i] = gbarnew[i]
+            psibar = psibarnew
+            cached = True
         psi = psinew
         it += 1
     if it == 0 and status != STATUS_CONVERGED:

@@ -1,0 +1,216 @@
+"""Structured Newton directions (pcmpc.solver.newton) against independent references.
+
+* The Riccati solve is checked against a dense solve with the Hessian built by central
+  finite differences of the gradient (exact-curvature mode) and against a Gauss-Newton
+  Hessian assembled from the prediction matrices of pcmpc.model (Gauss-Newton mode).
+* The masked 3 x 3 inverse against numpy.linalg.inv.
+* The step cap against the analytic entry point of a single obstacle.
+"""
+
+import numpy as np
+import pytest
+
+from pcmpc.config import ControllerConfig, SolverConfig
+from pcmpc.model import prediction_matrices
+from pcmpc.problem import Problem, neighbour_lists
+from pcmpc.sim.instances import make_instances
+from pcmpc.solver import PanocSolver, SolveStatus
+from pcmpc.solver.newton import (
+    NewtonWork,
+    _masked_inverse,
+    position_hessians_kernel,
+    riccati_direction_kernel,
+    step_cap_kernel,
+)
+
+N = 12
+CFG = ControllerConfig(horizon_steps=N)
+
+
+def _setup(c, seed=0):
+    inst = make_instances(1, seed=300 + seed, config=CFG)[seed % 2]  # cylinder or wall ahead
+    prob = inst.problem(CFG)
+    rng = np.random.default_rng(seed)
+    # A sequence heading forward, so that several steps come within d of the cloud.
+    u = np.tile([1.3, 0.0, 0.0], (N, 1)) + 0.2 * rng.standard_normal((N, 3))
+    work = NewtonWork(N)
+    args = prob.kernel_args()
+    v0, _, _, _, qx, qu, qdu, dyn, cloud, counts, d2, gs = args
+    nb_idx, nb_meta = neighbour_lists(N, cloud.shape[0])
+    P = np.zeros((N + 1, 3))
+    V = np.zeros((N + 1, 3))
+    r_list2 = (prob.distance_m + 0.3) ** 2
+    active = position_hessians_kernel(u.reshape(-1), v0, dyn, cloud, counts, d2, gs, c, np.zeros((1, 1)), False,
+                                      nb_idx, nb_meta, r_list2, 0.09, P, V, work.H2)
+    return prob, u, work, active, rng
+
+
+def _fd_hessian(prob, u, c):
+    n = u.size
+
+    def grad(x):
+        return prob.penalized(x.reshape(N, 3), c)[1].reshape(-1)
+
+    h = 1e-6
+    H = np.zeros((n, n))
+    for i in range(n):
+        e = np.zeros(n)
+        e[i] = h
+        H[:, i] = (grad(u.reshape(-1) + e) - grad(u.reshape(-1) - e)) / (2 * h)
+    return 0.5 * (H + H.T)
+
+
+def _reference_direction(H, g, fixed, free):
+    J = free > 0
+    K = ~J
+    d = np.zeros_like(g)
+    d[K] = fixed[K]
+    d[J] = np.linalg.solve(H[np.ix_(J, J)], -(g[J] + H[np.ix_(J, K)] @ fixed[K]))
+    return d
+
+
+def _riccati(prob, work, g, fixed, free, curvature):
+    _, _, _, _, qx, qu, qdu, dyn, *_ = prob.kernel_args()
+    H2, gain, feed, Pm, pv, scratch, free_buf, s = work.arrays()
+    free_buf[:] = free
+    d = np.zeros_like(g)
+    ok = riccati_direction_kernel(g, fixed, free_buf, qx, qu, qdu, dyn, H2, curvature, gain, feed, Pm, pv, scratch, s, d)
+    return ok, d
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_exact_direction_matches_dense_newton(seed):
+    # c = 1: the curvature term is small enough that the Hessian stays positive definite.
+    c = 1.0
+    prob, u, work, active, rng = _setup(c, seed)
+    assert active > 0, "the test point must have active pairs"
+    H = _fd_hessian(prob, u, c)
+    assert np.linalg.eigvalsh(H).min() > 0
+    g = prob.penalized(u, c)[1].reshape(-1)
+    free = (rng.random(3 * N) > 0.3).astype(float)
+    fixed = rng.standard_normal(3 * N)
+    ok, d = _riccati(prob, work, g, fixed, free, 1.0)
+    assert ok
+    ref = _reference_direction(H, g, fixed, free)
+    # FD Hessian: step 1e-6 on a gradient of size ~1e2 gives ~1e-8 absolute error per
+    # entry (rounding) and no truncation error (psi is piecewise quadratic in p and the
+    # point is away from kinks at this c); the solve amplifies by cond(H_JJ) < 1e4.
+    assert np.abs(d - ref).max() <= 1e-5 * max(1.0, np.abs(ref).max())
+    assert np.all(d[free == 0] == fixed[free == 0])
+
+
+def test_gauss_newton_direction_matches_assembled_hessian():
+    c = 1e4
+    prob, u, work, active, rng = _setup(c, 1)
+    assert active > 0
+    # Independent assembly: cost Hessian by FD of the obstacle-free gradient (exact: the
+    # cost is quadratic), plus c (dg~/du)(dg~/du)^T over active pairs from the prediction
+    # matrices, dg~/du = -2 gs (p_j - o)^T dp_j/du.
+    free_prob = Problem.build(CFG, prob.velocity_mps, prob.reference, np.zeros((0, 2)), prob.previous_input_mps)
+    H = _fd_hessian(free_prob, u, c)
+    pred = prediction_matrices(CFG.model, N)
+    P, _ = prob.predict(u)
+    gs, d2 = prob.gscale, prob.d2
+    for j in range(2, N + 1):
+        for o in prob.cloud_m[: prob.step_counts[j]]:
+            diff = P[j, :2] - o
+            if c * gs * (d2 - diff @ diff) > 0.0:
+                jac = np.zeros(3 * N)
+                for ax in range(2):
+                    jac[ax::3] = -2.0 * gs * diff[ax] * pred.position_from_inputs[j - 1]
+                H += c * np.outer(jac, jac)
+    g = prob.penalized(u, c)[1].reshape(-1)
+    free = np.ones(3 * N)
+    free[[0, 4, 17]] = 0.0
+    fixed = rng.standard_normal(3 * N)
+    ok, d = _riccati(prob, work, g, fixed, free, 0.0)
+    assert ok
+    ref = _reference_direction(H, g, fixed, free)
+    # Rounding only (FD of a quadratic is exact up to ~1e-8 per entry); c = 1e4 makes
+    # cond(H) ~1e6, hence the looser 1e-4 relative bound.
+    assert np.abs(d - ref).max() <= 1e-4 * max(1.0, np.abs(ref).max())
+
+
+def test_indefinite_hessian_is_reported():
+    # A large penalty at a point deep inside the cloud: the curvature term dominates.
+    c = 1e3
+    prob, u, work, active, rng = _setup(c, 0)
+    H = _fd_hessian(prob, u, c)
+    assert np.linalg.eigvalsh(H).min() < 0
+    g = prob.penalized(u, c)[1].reshape(-1)
+    ok, _ = _riccati(prob, work, g, np.zeros(3 * N), np.ones(3 * N), 1.0)
+    assert not ok
+    ok, d = _riccati(prob, work, g, np.zeros(3 * N), np.ones(3 * N), 0.0)
+    assert ok and np.all(np.isfinite(d))
+    # Gauss-Newton direction is a descent direction of psi.
+    assert g @ d < 0
+
+
+@pytest.mark.parametrize("mask", [(1, 1, 1), (1, 0, 1), (0, 1, 0), (0, 0, 0), (1, 1, 0)])
+def test_masked_inverse(mask):
+    rng = np.random.default_rng(sum(m << i for i, m in enumerate(mask)))
+    a = rng.standard_normal((3, 3))
+    m = a @ a.T + 0.1 * np.eye(3)
+    HU = np.zeros((9, 3))
+    HU[:3] = m
+    assert _masked_inverse(HU, bool(mask[0]), bool(mask[1]), bool(mask[2]))
+    idx = [i for i in range(3) if mask[i]]
+    ref = np.zeros((3, 3))
+    if idx:
+        ref[np.ix_(idx, idx)] = np.linalg.inv(m[np.ix_(idx, idx)])
+    np.testing.assert_allclose(HU[3:6], ref, rtol=1e-10, atol=1e-12)
+    HU[:3] = -m
+    assert _masked_inverse(HU, bool(mask[0]), bool(mask[1]), bool(mask[2])) is (not idx)
+
+
+def test_step_cap_stops_at_entry_depth():
+    # One point 1.2 m ahead; the direction accelerates straight at it from rest, at the
+    # input bound (1 m/s), so the point is within reach of the later steps.
+    ox = 1.2
+    prob = Problem.build(CFG, np.zeros(3), np.array([5.0, 0, 0]), np.array([[ox, 0.0]]))
+    assert prob.step_counts[-1] == 1
+    v0, _, _, _, _, _, _, dyn, cloud, counts, d2, gs = prob.kernel_args()
+    nb_idx, nb_meta = neighbour_lists(N, 1)
+    P = np.zeros((N + 1, 3))
+    V = np.zeros((N + 1, 3))
+    work = NewtonWork(N)
+    x = np.zeros(3 * N)
+    position_hessians_kernel(x, v0, dyn, cloud, counts, d2, gs, 1e4, np.zeros((1, 1)), False, nb_idx, nb_meta,
+                             (prob.distance_m + 0.3) ** 2, 0.09, P, V, work.H2)
+    d = np.tile([1.0, 0.0, 0.0], N)
+    depth = 0.02
+    DP = np.zeros((N + 1, 3))
+    DV = np.zeros((N + 1, 3))
+    tau = step_cap_kernel(d, dyn, cloud, counts, d2, gs, 1e4, np.zeros((1, 1)), False, nb_idx, nb_meta, 0.3, depth,
+                          P, DP, DV)
+    assert 0.0 < tau < 1.0
+    Pt, _ = prob.predict((x + tau * d).reshape(N, 3))
+    dist = np.hypot(Pt[2:, 0] - ox, Pt[2:, 1])
+    # The deepest position sits exactly at d - depth (root of a quadratic: rounding only).
+    assert dist.min() == pytest.approx(prob.distance_m - depth, abs=1e-9)
+    # Moving away from the point is not capped.
+    tau_away = step_cap_kernel(-d, dyn, cloud, counts, d2, gs, 1e4, np.zeros((1, 1)), False, nb_idx, nb_meta, 0.3,
+                               depth, P, DP, DV)
+    assert tau_away == 1.0
+
+
+@pytest.mark.parametrize("direction", ["newton", "gauss_newton"])
+def test_newton_panoc_needs_fewer_iterations(direction):
+    # Same instances, same settings but the direction: the solutions agree (cost to 1e-4
+    # relative: both stop at tolerance 1e-2 on the same local minimum) and the Newton
+    # direction needs several times fewer inner iterations (the reason it exists).
+    cfg = ControllerConfig(horizon_steps=20)
+    lbfgs = PanocSolver(SolverConfig(direction="lbfgs"), 20)
+    newton = PanocSolver(SolverConfig(direction=direction), 20)
+    it_l = it_n = 0
+    for inst in make_instances(3, seed=400, config=cfg):
+        prob = inst.problem(cfg)
+        a = lbfgs.solve(prob, time_budget_s=1.0)
+        b = newton.solve(prob, time_budget_s=1.0)
+        assert a.status is SolveStatus.CONVERGED and b.status is SolveStatus.CONVERGED
+        assert b.cost == pytest.approx(a.cost, rel=1e-4)
+        assert b.max_violation_m < 5e-3
+        it_l += a.inner_iterations
+        it_n += b.inner_iterations
+    assert it_n * 2 < it_l, (it_n, it_l)
+    assert newton.stats[4] + newton.stats[5] > 0  # Newton directions were used
