@@ -23,6 +23,7 @@ before anything is timed.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 import time
 from collections import Counter
@@ -35,7 +36,7 @@ from pcmpc.sim.lidar import Lidar
 from pcmpc.sim.plants import KinematicPlant, QuadrotorPlant
 from pcmpc.sim.runner import run_closed_loop
 from pcmpc.sim.scenario import builtin_scenarios, load_scenario
-from _common import command_line, machine_line, progress  # noqa: E402  (bench/ is on sys.path)
+from _common import SOLVER_KEYS, SOLVERS, command_line, describe, machine_line, progress  # noqa: E402  (bench/ is on sys.path)
 
 TARGET_RTF_QUADROTOR = 3.0
 PLANTS = {"kinematic": KinematicPlant, "quadrotor": QuadrotorPlant}
@@ -69,11 +70,15 @@ def main(argv=None) -> int:
     ap.add_argument("--plants", nargs="+", choices=list(PLANTS), default=list(PLANTS))
     ap.add_argument("--repeats", type=int, default=3, help="runs per scenario and plant (default 3)")
     ap.add_argument("--horizon", type=int, default=None, help="N (default: ControllerConfig's)")
+    ap.add_argument("--solver", choices=list(SOLVER_KEYS), default="default",
+                    help="solver configuration (bench/_common.py SOLVERS; default: SolverConfig())")
     ap.add_argument("--duration", type=float, default=None, help="override the scenarios' duration_s")
     ap.add_argument("--check", action="store_true", help=f"exit 1 if a quadrotor run is below {TARGET_RTF_QUADROTOR:g}x")
     args = ap.parse_args(argv)
 
-    cfg = ControllerConfig() if args.horizon is None else ControllerConfig(horizon_steps=args.horizon)
+    cfg = ControllerConfig(solver=SOLVERS[SOLVER_KEYS[args.solver]])
+    if args.horizon is not None:
+        cfg = dataclasses.replace(cfg, horizon_steps=args.horizon)
     available = builtin_scenarios()
     scenarios = []
     for name in args.scenarios:
@@ -87,7 +92,7 @@ def main(argv=None) -> int:
     print(f"# pcmpc closed loop — {machine_line()}")
     print(f"# command: {command_line(argv)}")
     print(f"# N = {cfg.horizon_steps}, T_s = {cfg.model.sample_time_s} s, d_s = {cfg.safety.distance_m} m, "
-          f"solver {cfg.solver.method.value}, {args.repeats} repeats, warm-started steps")
+          f"solver {describe(cfg.solver)}, {args.repeats} repeats, warm-started steps")
     print()
     # Warm-up: compile / load every kernel (controller, lidar, plants) once.
     warm = scenarios[0].with_overrides(duration_s=1.0)

@@ -1,4 +1,5 @@
-"""pcmpc (PANOC + penalty / ALM) against IPOPT and alpaqa, side by side on the same instances.
+"""pcmpc (penalty / ALM; projected Newton or PANOC) against IPOPT and alpaqa, side by side on
+the same instances.
 
 Instances: pcmpc.sim.instances (cylinder ahead, wall, corridor with baffles), 360 lidar
 points each, seeds 1000.., one problem per instance and horizon (pcmpc's default reduced
@@ -7,8 +8,10 @@ Every solve is a cold start (zero inputs). Solves are interleaved: for each inst
 repeat r runs every solver once in turn, so that machine noise hits all alike.
 
 Solvers:
-  pcmpc default   PanocSolver(ControllerConfig(horizon_steps=N).solver, N)  (penalty)
-  pcmpc ALM       PanocSolver(SolverConfig(method="alm"), N)
+  pcmpc default   PanocSolver(ControllerConfig(horizon_steps=N).solver, N)  (penalty,
+                  projected Newton)
+  pcmpc ...       the configurations of bench/_common.py SOLVERS: ALM with projected
+                  Newton, PANOC with Newton directions, and the paper's PANOC (L-BFGS)
   IPOPT           pcmpc.solver.ipopt.IpoptSolver() (CasADi, exact Hessian, tol 1e-8)
   alpaqa          pcmpc.solver.alpaqa_backend.AlpaqaSolver() (ALM + structured PANOC
                   L-BFGS, alpaqa defaults, ε = 1e-2, δ = 1 mm of d in m^2; problem
@@ -43,10 +46,10 @@ import tempfile
 
 import numpy as np
 
-from pcmpc.config import ControllerConfig, SolverConfig
+from pcmpc.config import ControllerConfig
 from pcmpc.sim.instances import KINDS, make_instances
 from pcmpc.solver import PanocSolver
-from _common import command_line, machine_line, progress  # noqa: E402  (bench/ is on sys.path)
+from _common import SOLVERS, command_line, describe, machine_line, progress  # noqa: E402  (bench/ is on sys.path)
 
 
 def versions() -> str:
@@ -61,10 +64,9 @@ def versions() -> str:
 
 def make_solvers(n: int, args) -> dict:
     cfg = ControllerConfig(horizon_steps=n)
-    solvers = {
-        "pcmpc default (penalty)": (PanocSolver(cfg.solver, n), args.repeats),
-        "pcmpc ALM": (PanocSolver(SolverConfig(method="alm"), n), args.repeats),
-    }
+    solvers = {f"pcmpc default ({describe(cfg.solver)})": (PanocSolver(cfg.solver, n), args.repeats)}
+    for name in ("ALM, projected Newton", "penalty, PANOC + Newton", "penalty, PANOC + L-BFGS (the paper's)"):
+        solvers[f"pcmpc {name}"] = (PanocSolver(SOLVERS[name], n), args.repeats)
     if not args.no_ipopt:
         from pcmpc.solver.ipopt import IpoptSolver
 

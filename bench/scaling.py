@@ -10,7 +10,8 @@ only the lidar's resolution changes). Two cloud configurations:
   reduction off  ControllerConfig(horizon_steps=N, cloud=CloudConfig(reduction_spacing_m=0.0))
 
 Both keep the exact culling (points no admissible input can bring within d are dropped).
-Solver: PanocSolver(config.solver, N) (default penalty method, or --method alm), cold
+Solver: PanocSolver(config.solver, N) with SolverConfig() (--solver: another of
+bench/_common.py SOLVERS, e.g. panoc-lbfgs, the paper's PANOC), cold
 start, time budget --time-budget (default 10 s, so that the growth is measured rather than
 the 50 ms default deadline). For each instance and repeat, every (M, reduction) pair runs
 in turn (interleaved, so that machine noise hits all alike).
@@ -39,13 +40,13 @@ from pcmpc.problem import Problem
 from pcmpc.sim.instances import KINDS, make_instance
 from pcmpc.sim.lidar import LidarConfig
 from pcmpc.solver import PanocSolver
-from _common import command_line, machine_line, progress  # noqa: E402  (bench/ is on sys.path)
+from _common import SOLVER_KEYS, SOLVERS, command_line, describe, machine_line, progress  # noqa: E402  (bench/ is on sys.path)
 
 REDUCTIONS = ("on", "off")
 
 
-def config_for(n: int, reduction: str, method: str) -> ControllerConfig:
-    kw = {"solver": SolverConfig(method=method)}
+def config_for(n: int, reduction: str, solver: SolverConfig) -> ControllerConfig:
+    kw = {"solver": solver}
     if reduction == "off":
         kw["cloud"] = CloudConfig(reduction_spacing_m=0.0)
     return ControllerConfig(horizon_steps=n, **kw)
@@ -60,7 +61,7 @@ def slope(points, values) -> float:
 
 def run_horizon(n: int, args, bar) -> dict:
     """{(reduction, M): dict(build=[s], solve=[s], iters=[], reduced=[], converged=[bool])}."""
-    cfgs = {red: config_for(n, red, args.method) for red in REDUCTIONS}
+    cfgs = {red: config_for(n, red, SOLVERS[SOLVER_KEYS[args.solver]]) for red in REDUCTIONS}
     solvers = {red: PanocSolver(cfg.solver, n) for red, cfg in cfgs.items()}
     out = {(red, m): dict(build=[], solve=[], iters=[], reduced=[], converged=[]) for red in REDUCTIONS for m in args.points}
     for kind in KINDS:
@@ -97,7 +98,8 @@ def main(argv=None) -> int:
     ap.add_argument("--repeats", type=int, default=5, help="solves per instance and configuration (default 5)")
     ap.add_argument("--points", type=int, nargs="+", default=[90, 360, 1440, 5000, 20000])
     ap.add_argument("--horizons", type=int, nargs="+", default=[10, 20, 40, 60])
-    ap.add_argument("--method", choices=["penalty", "alm"], default="penalty")
+    ap.add_argument("--solver", choices=list(SOLVER_KEYS), default="default",
+                    help="solver configuration (bench/_common.py SOLVERS; default: SolverConfig())")
     ap.add_argument("--time-budget", type=float, default=10.0, help="solver time budget, s (default 10)")
     ap.add_argument("--seed", type=int, default=1000)
     args = ap.parse_args(argv)
@@ -105,7 +107,7 @@ def main(argv=None) -> int:
     print(f"# pcmpc scaling — {machine_line()}")
     print(f"# command: {command_line(argv)}")
     print(f"# {args.instances} instances per kind x {len(KINDS)} kinds (seeds {args.seed}..), {args.repeats} repeats, "
-          f"method {args.method}, cold start, time budget {args.time_budget:g} s")
+          f"solver {describe(SOLVERS[SOLVER_KEYS[args.solver]])}, cold start, time budget {args.time_budget:g} s")
     print()
     print("| N | reduction | points | reduced points (median) | build ms median | build ms max | solve ms median "
           "| solve ms p95 | solve ms max | median iters | converged |")

@@ -1,5 +1,6 @@
-"""Solver benchmark: pcmpc (PANOC + penalty / ALM, L-BFGS / Newton / Gauss-Newton
-directions) against IPOPT on seeded instances.
+"""Solver benchmark: pcmpc's solver configurations (penalty / ALM outer loop; projected
+Newton or PANOC inner solver; Newton, Gauss-Newton or L-BFGS directions; bench/_common.py
+SOLVERS) against IPOPT on seeded instances.
 
 Instances: pcmpc.sim.instances (cylinder ahead, wall, corridor with baffles), all 360
 lidar points, solved from a cold start (zero inputs) as the paper's tables would.
@@ -31,7 +32,7 @@ from pcmpc.config import ControllerConfig, SolverConfig
 from pcmpc.sim.instances import KINDS, make_instances
 from pcmpc.solver import PanocSolver
 
-from _common import command_line, machine_line, progress  # noqa: E402  (bench/ is on sys.path)
+from _common import SOLVERS, command_line, describe, machine_line, progress  # noqa: E402  (bench/ is on sys.path)
 
 
 def run_solver(name, solver_factory, instances, cfg, repeats):
@@ -101,21 +102,13 @@ def main(argv=None) -> int:
 
     print(f"# pcmpc solver benchmark — {machine_line()}")
     print(f"# command: {command_line(argv)}")
-    default = SolverConfig()
-    methods = {
-        f"pcmpc default ({default.method.value}, {default.direction.value})": lambda cfg: PanocSolver(
-            cfg.solver, cfg.horizon_steps
-        ),
-    }
-    for method in ("penalty", "alm"):
-        for direction in ("lbfgs", "newton", "gauss_newton"):
-            if (method, direction) == (default.method.value, default.direction.value):
-                continue
-            methods[f"pcmpc {method}, {direction}"] = (
-                lambda cfg, m=method, d=direction: PanocSolver(SolverConfig(method=m, direction=d), cfg.horizon_steps)
-            )
-    methods["pcmpc penalty, lbfgs, paper-like c0=1, x1.75"] = lambda cfg: PanocSolver(
-        SolverConfig(initial_penalty=1.0, penalty_update_factor=1.75, direction="lbfgs"), cfg.horizon_steps
+    methods = {f"pcmpc default ({describe(SolverConfig())})": lambda cfg: PanocSolver(cfg.solver, cfg.horizon_steps)}
+    for name, settings in SOLVERS.items():
+        if name != "default" and settings != SolverConfig():
+            methods[f"pcmpc {name}"] = lambda cfg, st=settings: PanocSolver(st, cfg.horizon_steps)
+    methods["pcmpc PANOC + L-BFGS, paper-like c0=1, x1.75"] = lambda cfg: PanocSolver(
+        SolverConfig(inner="panoc", direction="lbfgs", initial_penalty=1.0, penalty_update_factor=1.75),
+        cfg.horizon_steps,
     )
     print()
     print("| solver | N | kind | median ms | p95 ms | max ms | median iters | max viol. mm | worst cost / IPOPT | converged |")

@@ -6,6 +6,7 @@ import pytest
 from pcmpc.config import (
     ControllerConfig,
     InnerDirection,
+    InnerSolver,
     InputLimits,
     ModelConfig,
     OuterMethod,
@@ -31,6 +32,7 @@ def test_defaults_are_the_papers_values():
     assert cfg.horizon_steps * cfg.model.sample_time_s == pytest.approx(2.0)
     assert cfg.solver.method is OuterMethod.PENALTY
     assert cfg.solver.direction is InnerDirection.NEWTON
+    assert cfg.solver.inner is InnerSolver.PROJECTED_NEWTON
 
 
 @pytest.mark.parametrize(
@@ -55,6 +57,8 @@ def test_defaults_are_the_papers_values():
         (lambda: SolverConfig(method="newton"), "solver.method", "newton"),
         (lambda: SolverConfig(direction="bfgs"), "solver.direction", "bfgs"),
         (lambda: SolverConfig(direction=None), "solver.direction", "None"),
+        (lambda: SolverConfig(inner="ipopt"), "solver.inner", "ipopt"),
+        (lambda: SolverConfig(inner="projected_newton", direction="lbfgs"), "solver.direction", "lbfgs"),
         (lambda: SolverConfig(penalty_update_factor=0.5), "solver.penalty_update_factor", "0.5"),
         (lambda: SolverConfig(initial_penalty=0), "solver.initial_penalty", "0"),
         (lambda: SolverConfig(time_budget_s=float("inf")), "solver.time_budget_s", "inf"),
@@ -84,7 +88,7 @@ def test_yaml_round_trip(tmp_path):
     cfg = ControllerConfig(
         horizon_steps=30,
         safety=SafetyConfig(distance_m=0.4),
-        solver=SolverConfig(method="alm", direction="gauss_newton", initial_penalty=10.0),
+        solver=SolverConfig(method="alm", inner="panoc", direction="gauss_newton", initial_penalty=10.0),
         weights=WeightsConfig(state=(1, 1, 0, 4, 4, 0)),
     )
     path = tmp_path / "c.yaml"

@@ -200,8 +200,8 @@ def test_newton_panoc_needs_fewer_iterations(direction):
     # relative: both stop at tolerance 1e-2 on the same local minimum) and the Newton
     # direction needs several times fewer inner iterations (the reason it exists).
     cfg = ControllerConfig(horizon_steps=20)
-    lbfgs = PanocSolver(SolverConfig(direction="lbfgs"), 20)
-    newton = PanocSolver(SolverConfig(direction=direction), 20)
+    lbfgs = PanocSolver(SolverConfig(inner="panoc", direction="lbfgs"), 20)
+    newton = PanocSolver(SolverConfig(inner="panoc", direction=direction), 20)
     it_l = it_n = 0
     for inst in make_instances(3, seed=400, config=cfg):
         prob = inst.problem(cfg)
@@ -214,3 +214,54 @@ def test_newton_panoc_needs_fewer_iterations(direction):
         it_n += b.inner_iterations
     assert it_n * 2 < it_l, (it_n, it_l)
     assert newton.stats[4] + newton.stats[5] > 0  # Newton directions were used
+
+
+def _projected_gradient(prob, u, c):
+    g = prob.penalized(u, c)[1].reshape(-1)
+    x = u.reshape(-1)
+    lo = np.tile(prob.config.limits.lower, prob.horizon_steps)
+    hi = np.tile(prob.config.limits.upper, prob.horizon_steps)
+    return np.abs(x - np.clip(x - g, lo, hi)).max()
+
+
+def test_projected_newton_falls_back_to_gradient_steps_on_a_singular_hessian():
+    # No input weights and no velocity weight: the last input moves only v_N, which costs
+    # nothing, so the Hessian is singular, every Riccati factorisation fails and the
+    # solver must make progress with its projected-gradient fallback alone.
+    from pcmpc.config import WeightsConfig
+
+    cfg = ControllerConfig(
+        horizon_steps=N,
+        weights=WeightsConfig(state=(1, 1, 1, 0, 0, 0), input=(0, 0, 0), input_rate=(0, 0, 0)),
+        solver=SolverConfig(inner="projected_newton", max_inner_iterations=2000),
+    )
+    solver = PanocSolver(cfg.solver, N)
+    inst = make_instances(1, seed=500, config=cfg)[0]
+    prob = inst.problem(cfg)
+    res = solver.solve(prob, time_budget_s=5.0)
+    assert res.status is SolveStatus.CONVERGED, res
+    assert solver.stats[1] > 0  # gradient-fallback steps were taken
+    assert res.max_violation_m < 5e-3
+    # Stationary for the final penalised subproblem, to the solver's tolerance.
+    assert _projected_gradient(prob, res.inputs_mps, res.penalty) <= cfg.solver.tolerance
+
+
+@pytest.mark.parametrize("method", ["penalty", "alm"])
+def test_projected_newton_is_stationary_and_needs_few_iterations(method):
+    cfg = ControllerConfig(horizon_steps=40)
+    pn = PanocSolver(SolverConfig(inner="projected_newton", method=method), 40)
+    lbfgs = PanocSolver(SolverConfig(inner="panoc", direction="lbfgs", method=method), 40)
+    it_pn = it_l = 0
+    for inst in make_instances(3, seed=600, config=cfg):
+        prob = inst.problem(cfg)
+        a = pn.solve(prob, time_budget_s=2.0)
+        b = lbfgs.solve(prob, time_budget_s=2.0)
+        assert a.status is SolveStatus.CONVERGED, a
+        assert a.max_violation_m < 5e-3
+        # Same local minimum (both from zero): costs agree to the tolerance's effect.
+        assert a.cost == pytest.approx(b.cost, rel=1e-3)
+        if method == "penalty":
+            assert _projected_gradient(prob, a.inputs_mps, a.penalty) <= pn.settings.tolerance
+        it_pn += a.inner_iterations
+        it_l += b.inner_iterations
+    assert it_pn * 4 < it_l, (it_pn, it_l)

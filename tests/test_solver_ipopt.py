@@ -34,10 +34,14 @@ def ipopt_results():
     return [ip.solve(inst.problem(cfg)) for inst in INSTANCES]
 
 
-@pytest.mark.parametrize("direction", ["lbfgs", "newton", "gauss_newton"])
+@pytest.mark.parametrize(
+    "inner, direction",
+    [("panoc", "lbfgs"), ("panoc", "newton"), ("panoc", "gauss_newton"), ("projected_newton", "newton"),
+     ("projected_newton", "gauss_newton")],
+)
 @pytest.mark.parametrize("method", ["penalty", "alm"])
-def test_against_ipopt(ipopt_results, method, direction):
-    cfg = ControllerConfig(solver=SolverConfig(method=method, direction=direction))
+def test_against_ipopt(ipopt_results, method, inner, direction):
+    cfg = ControllerConfig(solver=SolverConfig(method=method, inner=inner, direction=direction))
     solver = PanocSolver(cfg.solver, cfg.horizon_steps)
     constrained = 0
     for inst, ref in zip(INSTANCES, ipopt_results):

@@ -67,9 +67,14 @@ def _cases(rng, k):
         yield v0, ref, rng.uniform(-1, 1, size=3)
 
 
+INNER = [("panoc", "lbfgs"), ("panoc", "newton"), ("projected_newton", "newton"), ("projected_newton", "gauss_newton")]
+
+
+@pytest.mark.parametrize("inner, direction", INNER)
 @pytest.mark.parametrize("horizon", [5, 20, 40])
-def test_tight_tolerance_matches_bvls_solution(horizon):
-    cfg = ControllerConfig(horizon_steps=horizon, solver=SolverConfig(tolerance=1e-9, max_inner_iterations=5000))
+def test_tight_tolerance_matches_bvls_solution(horizon, inner, direction):
+    settings = SolverConfig(inner=inner, direction=direction, tolerance=1e-9, max_inner_iterations=5000)
+    cfg = ControllerConfig(horizon_steps=horizon, solver=settings)
     solver = PanocSolver(cfg.solver, horizon)
     rng = np.random.default_rng(horizon)
     for v0, ref, uprev in _cases(rng, 8):
@@ -84,8 +89,9 @@ def test_tight_tolerance_matches_bvls_solution(horizon):
         assert np.all(res.inputs_mps <= 1.0) and np.all(res.inputs_mps >= -1.0)
 
 
-def test_default_tolerance_cost_is_near_optimal():
-    cfg = ControllerConfig()
+@pytest.mark.parametrize("inner, direction", INNER)
+def test_default_tolerance_cost_is_near_optimal(inner, direction):
+    cfg = ControllerConfig(solver=SolverConfig(inner=inner, direction=direction))
     solver = PanocSolver(cfg.solver, cfg.horizon_steps)
     rng = np.random.default_rng(11)
     for v0, ref, uprev in _cases(rng, 10):

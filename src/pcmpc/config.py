@@ -29,6 +29,7 @@ __all__ = [
     "CloudConfig",
     "OuterMethod",
     "InnerDirection",
+    "InnerSolver",
     "Fallback",
     "SolverConfig",
     "ControllerConfig",
@@ -247,6 +248,13 @@ class InnerDirection(str, enum.Enum):
     GAUSS_NEWTON = "gauss_newton"  # Gauss-Newton Hessian on the free inputs (Riccati)
 
 
+class InnerSolver(str, enum.Enum):
+    """Solver of each penalised subproblem (solver.panoc, solver.pnewton)."""
+
+    PANOC = "panoc"  # PANOC (the paper's), with the direction below
+    PROJECTED_NEWTON = "projected_newton"  # projected Newton with an Armijo arc search on psi
+
+
 @dataclass(frozen=True)
 class SolverConfig:
     """PANOC (inner) inside a penalty or augmented-Lagrangian method (outer).
@@ -255,7 +263,8 @@ class SolverConfig:
       of the cost gradient, for the last inner solve. initial_tolerance: the first inner
       solve's (a penalty that will grow needs no precise solve); each outer iteration
       multiplies it by tolerance_update_factor, down to tolerance. constraint_tolerance_m: the outer loop stops when no predicted
-      position is closer than d_s - this to any point. direction: PANOC's direction
+      position is closer than d_s - this to any point. inner: the subproblem solver
+      (InnerSolver): PANOC, or projected Newton (Armijo on psi). direction: PANOC's direction
       (InnerDirection): L-BFGS as in the paper, or the structured Newton / Gauss-Newton
       direction on the free inputs. lbfgs_memory: pairs kept by L-BFGS.
     max_inner_iterations / max_outer_iterations: caps. initial_penalty, penalty_update_factor:
@@ -268,6 +277,7 @@ class SolverConfig:
     """
 
     method: OuterMethod = OuterMethod.PENALTY
+    inner: InnerSolver = InnerSolver.PROJECTED_NEWTON
     direction: InnerDirection = InnerDirection.NEWTON
     tolerance: float = 1e-2
     initial_tolerance: float = 1e-1
@@ -285,7 +295,11 @@ class SolverConfig:
     def __post_init__(self) -> None:
         o = "solver"
         object.__setattr__(self, "method", _choice(o, "method", self.method, OuterMethod))
+        object.__setattr__(self, "inner", _choice(o, "inner", self.inner, InnerSolver))
         object.__setattr__(self, "direction", _choice(o, "direction", self.direction, InnerDirection))
+        if self.inner is InnerSolver.PROJECTED_NEWTON and self.direction is InnerDirection.LBFGS:
+            raise ValueError("solver.direction must be newton or gauss_newton with solver.inner = projected_newton, "
+                             "got 'lbfgs'")
         object.__setattr__(self, "tolerance", _positive(o, "tolerance", self.tolerance))
         object.__setattr__(self, "initial_tolerance", _positive(o, "initial_tolerance", self.initial_tolerance))
         tuf = _positive(o, "tolerance_update_factor", self.tolerance_update_factor)

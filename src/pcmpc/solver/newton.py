@@ -21,7 +21,8 @@ Hessian of the active safety pairs (w = c g~ + y > 0):
 The curvature part is negative (the constraint function is concave in p), and right
 after a penalty increase (w = c g~ large) it can make the reduced Hessian indefinite.
 "newton" mode uses the Gauss-Newton part plus theta times the curvature part with the
-largest theta in {1, 1/2, 1/4, 1/8} for which the reduced Hessian is positive definite,
+largest theta in {1, 1/2, 1/4, 1/8} for which the reduced Hessian is positive definite
+(starting from twice the last direction's theta: the curvature changes slowly),
 and the Gauss-Newton Hessian alone (always positive definite when the input weights are)
 otherwise; "gauss_newton" mode always uses the latter (it overestimates the curvature:
 shorter, safer, but slower steps).
@@ -57,6 +58,7 @@ DIRECTION_NEWTON = 1
 DIRECTION_GAUSS_NEWTON = 2
 
 _NS = 9  # augmented state (dp, dv, du_prev)
+_THETA_MIN = 0.125  # smallest curvature weight tried before Gauss-Newton
 #: how deep (m) a step may enter the d-disc of a point the Newton model does not see
 ENTRY_DEPTH_M = 0.02
 
@@ -67,7 +69,8 @@ class NewtonWork:
     H2 (N+1, 2, 2, 2): per step, [Gauss-Newton, curvature] 2 x 2 position Hessians of the
     safety term; gain (N, 3, 9) and feed (N, 3): the Riccati feedback; Pm (2, 9, 9) and
     pv (2, 9): value-function matrix and vector (double buffer); scratch (4, 9, 9);
-    free (3N,) 1.0 where the input component is free; s (9,) the forward-pass state.
+    free (3N,) 1.0 where the input component is free; s (10,): s[:9] the forward-pass
+    state, s[9] the curvature weight theta of the last direction (next start: twice it).
     """
 
     def __init__(self, horizon_steps: int):
@@ -79,7 +82,8 @@ class NewtonWork:
         self.pv = np.zeros((2, _NS))
         self.scratch = np.zeros((4, _NS, _NS))
         self.free = np.zeros(3 * n)
-        self.s = np.zeros(_NS)
+        self.s = np.zeros(_NS + 1)
+        self.s[_NS] = 1.0
 
     def arrays(self) -> tuple:
         return self.H2, self.gain, self.feed, self.Pm, self.pv, self.scratch, self.free, self.s
@@ -294,14 +298,15 @@ def riccati_direction_kernel(grad, fixed_step, free, qx, qu, qdu, dyn, H2, curva
                 Q[a, 3 + b] += t * ppp + beta * ppv
                 Q[3 + a, b] += t * ppp + beta * pvp
                 Q[3 + a, 3 + b] += t * t * ppp + t * beta * (ppv + pvp) + beta * beta * pvv
+        # Symmetric: compute the lower triangle, mirror it.
         for a in range(_NS):
-            for b in range(_NS):
-                Pn[a, b] = Q[a, b] + HS[0, a] * gain[k, 0, b] + HS[1, a] * gain[k, 1, b] + HS[2, a] * gain[k, 2, b]
-        for a in range(_NS):
-            for b in range(a):
-                avg = 0.5 * (Pn[a, b] + Pn[b, a])
-                Pn[a, b] = avg
-                Pn[b, a] = avg
+            h0 = HS[0, a]
+            h1 = HS[1, a]
+            h2 = HS[2, a]
+            for b in range(a + 1):
+                v = Q[a, b] + h0 * gain[k, 0, b] + h1 * gain[k, 1, b] + h2 * gain[k, 2, b]
+                Pn[a, b] = v
+                Pn[b, a] = v
         f0 = feed[k, 0]
         f1 = feed[k, 1]
         f2 = feed[k, 2]
@@ -332,23 +337,29 @@ def riccati_direction_kernel(grad, fixed_step, free, qx, qu, qdu, dyn, H2, curva
 @nb.njit(cache=True, nogil=True)
 def newton_direction_kernel(x, grad, r, lo, hi, gamma, mode, v0, qx, qu, qdu, dyn, cloud, counts, d2, gs, c, y, use_y,
                             nb_idx, nb_meta, r_list2, margin2, P, V, H2, gain, feed, Pm, pv, scratch, free, s,
-                            neg_r, d):  # pragma: no cover - compiled
+                            neg_r, d, keep_free):  # pragma: no cover - compiled
     """The structured Newton direction d (3N,) at x (module docstring). r = x - u_bar at x,
     grad = grad psi(x). mode: DIRECTION_NEWTON or DIRECTION_GAUSS_NEWTON. neg_r (3N,) work.
+    keep_free: use the free set given in ``free`` (1.0 = free) instead of the FB step's.
     Returns 0 (failed), 1 (with curvature, theta > 0) or 2 (Gauss-Newton Hessian)."""
     n = x.shape[0]
     for i in range(n):
-        v = x[i] - gamma * grad[i]
-        free[i] = 0.0 if (v <= lo[i] or v >= hi[i]) else 1.0
+        if not keep_free:
+            v = x[i] - gamma * grad[i]
+            free[i] = 0.0 if (v <= lo[i] or v >= hi[i]) else 1.0
         neg_r[i] = -r[i]
     position_hessians_kernel(x, v0, dyn, cloud, counts, d2, gs, c, y, use_y, nb_idx, nb_meta, r_list2, margin2,
                              P, V, H2)
     if mode == DIRECTION_NEWTON:
-        theta = 1.0
-        for _ in range(4):
+        # Start from twice the weight that worked last time (the curvature changes slowly
+        # between iterations), so an indefinite stretch costs one or two factorisations.
+        theta = min(1.0, 2.0 * s[_NS]) if s[_NS] > 0.0 else _THETA_MIN
+        while theta >= _THETA_MIN:
             if riccati_direction_kernel(grad, neg_r, free, qx, qu, qdu, dyn, H2, theta, gain, feed, Pm, pv, scratch, s, d):
+                s[_NS] = theta
                 return 1
             theta *= 0.5
+    s[_NS] = 0.0
     if riccati_direction_kernel(grad, neg_r, free, qx, qu, qdu, dyn, H2, 0.0, gain, feed, Pm, pv, scratch, s, d):
         return 2
     return 0

@@ -26,7 +26,7 @@ import time
 import numba as nb
 import numpy as np
 
-from ..config import InnerDirection, OuterMethod, SolverConfig
+from ..config import InnerDirection, InnerSolver, OuterMethod, SolverConfig
 from ..problem import (
     FIRST_CONSTRAINED_STEP,
     Problem,
@@ -39,6 +39,7 @@ from ..problem import (
 from .clock import HAVE_KERNEL_CLOCK, NEVER_NS, monotonic_ns
 from .newton import DIRECTION_GAUSS_NEWTON, DIRECTION_LBFGS, DIRECTION_NEWTON, NewtonWork
 from .panoc import STATS_SIZE, STATUS_CONVERGED, STATUS_DEADLINE, STATUS_NOT_FINITE, WORK_ROWS, panoc_kernel
+from .pnewton import pnewton_kernel
 from .result import SolveResult, SolveStatus
 
 __all__ = ["PanocSolver"]
@@ -52,6 +53,8 @@ _STATUS = {
     _OUT_DEADLINE: SolveStatus.DEADLINE,
     _OUT_INFEASIBLE: SolveStatus.INFEASIBLE,
 }
+INNER_PANOC, INNER_PROJECTED_NEWTON = 0, 1
+_INNER = {InnerSolver.PANOC: INNER_PANOC, InnerSolver.PROJECTED_NEWTON: INNER_PROJECTED_NEWTON}
 _DIRECTION = {
     InnerDirection.LBFGS: DIRECTION_LBFGS,
     InnerDirection.NEWTON: DIRECTION_NEWTON,
@@ -80,7 +83,7 @@ def outer_kernel(
     u, lo, hi, v0, xref, uref, uprev, qx, qu, qdu, dyn, cloud, counts, no_counts, d2, gs,
     y, use_alm, no_y, nb_idx, nb_meta, settings, max_inner, max_outer, deadline_ns,
     W, S, Yb, rho_buf, alpha_buf, P, V, LP, LV, stats, r2_steps, grad, best_u,
-    direction, H2, gain, feed, Pm, pv, scratch, free, svec,
+    direction, H2, gain, feed, Pm, pv, scratch, free, svec, inner_kind,
 ):  # pragma: no cover - compiled
     """Penalty / ALM loop around panoc_kernel; u (3N,) in place. Returns
     (status code, inner iterations, inner solves, last residual, violation (m), final c)."""
@@ -125,12 +128,19 @@ def outer_kernel(
                         ymax = y[j, i]
             r_active2 += ymax / (c * gs)
         r_list = np.sqrt(r_active2) * (1.0 + 1e-12) + margin
-        it, residual, code = panoc_kernel(
-            u, lo, hi, v0, xref, uref, uprev, qx, qu, qdu, dyn, cloud, counts, d2, gs, c, y, use_alm,
-            nb_idx, nb_meta, r_list * r_list, margin * margin, inner_tol, max_inner, deadline_ns,
-            W, S, Yb, rho_buf, alpha_buf, P, V, LP, LV, stats,
-            direction, H2, gain, feed, Pm, pv, scratch, free, svec,
-        )
+        if inner_kind == INNER_PROJECTED_NEWTON:
+            it, residual, code = pnewton_kernel(
+                u, lo, hi, v0, xref, uref, uprev, qx, qu, qdu, dyn, cloud, counts, d2, gs, c, y, use_alm,
+                nb_idx, nb_meta, r_list * r_list, margin * margin, inner_tol, max_inner, deadline_ns,
+                W, P, V, LP, LV, stats, direction, H2, gain, feed, Pm, pv, scratch, free, svec,
+            )
+        else:
+            it, residual, code = panoc_kernel(
+                u, lo, hi, v0, xref, uref, uprev, qx, qu, qdu, dyn, cloud, counts, d2, gs, c, y, use_alm,
+                nb_idx, nb_meta, r_list * r_list, margin * margin, inner_tol, max_inner, deadline_ns,
+                W, S, Yb, rho_buf, alpha_buf, P, V, LP, LV, stats,
+                direction, H2, gain, feed, Pm, pv, scratch, free, svec,
+            )
         total += it
         finite = True
         for i in range(n):
@@ -288,7 +298,7 @@ class PanocSolver:
             st.max_outer_iterations, deadline_ns,
             self._W, self._S, self._Y, self._rho, self._alpha, self._P, self._V, self._LP, self._LV,
             self.stats, self._r2_steps, self._grad, self._best,
-            _DIRECTION[st.direction], *self._newton.arrays(),
+            _DIRECTION[st.direction], *self._newton.arrays(), _INNER[st.inner],
         )
         if np.all(np.isfinite(u)):
             f, _ = _cost_and_violation(

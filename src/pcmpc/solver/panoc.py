@@ -190,6 +190,7 @@ def panoc_kernel(
             kind = newton_direction_kernel(
                 x, grad, r, lo, hi, gamma, direction, v0, qx, qu, qdu, dyn, cloud, counts, d2, gs, c, y, use_y,
                 nb_idx, nb_meta, r_list2, margin2, P, V, H2, gain, feed, Pm, pv, scratch, free, svec, negr, d,
+                False,
             )
             have_dir = kind > 0
             if kind > 0:

@@ -1,0 +1,181 @@
+"""Projected Newton (Bertsekas 1982) for the penalised problem over the input box, compiled.
+
+An alternative inner solver to PANOC for the same subproblem, min psi(u) over the box,
+with the same structured second-order information (solver.newton) but globalised on psi
+itself rather than on PANOC's forward-backward envelope:
+
+  * eps-active set A = {i : u_i within eps of a bound and grad_i pushing outward},
+    eps = min(EPS_ACTIVE, |u - Pi(u - grad)|_inf);
+  * direction: on the free set F, the Newton step H_FF d_F = -grad_F (Riccati, with the
+    exact curvature scaled down until positive definite, then Gauss-Newton); the active
+    components go to their bound (the block-diagonal choice of Bertsekas' method, which
+    makes d a descent direction whenever H_FF is positive definite);
+  * Armijo search along the projection arc u(tau) = Pi(u + tau d):
+        psi(u(tau)) <= psi(u) + sigma [tau grad_F . d_F + grad_A . (u_A(tau) - u_A)],
+    tau from the entry-depth cap (step_cap_kernel) halving; if no tau passes, a projected
+    gradient step with the same search (steepest descent scaled by a Lipschitz estimate).
+
+Why: PANOC accepts a step only if the FBE decreases; right after a penalty increase the
+gradient is large and FBE(u) lies (gamma / 2) |grad|^2 below psi(u), so Newton steps that
+decrease psi are rejected and PANOC backs off to near-gradient steps (docs/design.md).
+Here every accepted step decreases psi, and a trial costs one evaluation.
+
+Stop: projected-gradient norm |u - Pi(u - grad)|_inf <= tol (the gamma -> 0 limit of
+PANOC's |r|_inf / gamma, so the outer loop's tolerances mean the same).
+"""
+
+from __future__ import annotations
+
+import numba as nb
+import numpy as np
+
+from ..problem import cost_grad_kernel
+from .clock import monotonic_ns
+from .newton import ENTRY_DEPTH_M, newton_direction_kernel, step_cap_kernel
+from .panoc import STATUS_CONVERGED, STATUS_DEADLINE, STATUS_MAX_ITER, STATUS_NOT_FINITE, _dot
+
+__all__ = ["pnewton_kernel", "EPS_ACTIVE"]
+
+#: largest distance to a bound at which a component can be treated as active (m/s)
+EPS_ACTIVE = 1e-3
+_SIGMA = 1e-4
+_MAX_BACKTRACK = 30
+
+
+@nb.njit(cache=True, nogil=True)
+def _pg_norm(x, g, lo, hi):  # pragma: no cover - compiled
+    """|x - Pi(x - g)|_inf, the projected-gradient stationarity measure."""
+    m = 0.0
+    for i in range(x.shape[0]):
+        v = x[i] - g[i]
+        v = lo[i] if v < lo[i] else (hi[i] if v > hi[i] else v)
+        a = abs(x[i] - v)
+        if a > m:
+            m = a
+    return m
+
+
+@nb.njit(cache=True, nogil=True)
+def pnewton_kernel(
+    u, lo, hi, v0, xref, uref, uprev, qx, qu, qdu, dyn, cloud, counts, d2, gs, c, y, use_y,
+    nb_idx, nb_meta, r_list2, margin2, tol, max_iter, deadline_ns, W, P, V, LP, LV, stats,
+    direction, H2, gain, feed, Pm, pv, scratch, free, svec,
+):  # pragma: no cover - compiled
+    """Projected Newton from u (3N,), in place (u stays in the box). Same arguments as
+    panoc_kernel where they coincide; W (>= 6, 3N) work; stats as in panoc_kernel
+    ([.., tau = 0 (gradient fallback) steps, full steps, .., curvature directions,
+    Gauss-Newton directions, evaluations]). Returns (iterations, projected-gradient
+    norm, status code)."""
+    n = u.shape[0]
+    grad = W[0]
+    unew = W[1]
+    gnew = W[2]
+    d = W[3]
+    zeros = W[4]
+    work = W[5]
+    for j in range(nb_meta.shape[0]):
+        nb_meta[j, 2] = -1.0
+    for i in range(n):
+        zeros[i] = 0.0
+        v = u[i]
+        u[i] = lo[i] if v < lo[i] else (hi[i] if v > hi[i] else v)
+    stats[6] += 1
+    f, pen, _ = cost_grad_kernel(u, v0, xref, uref, uprev, qx, qu, qdu, dyn, cloud, counts, d2, gs, c, y, use_y,
+                                 nb_idx, nb_meta, r_list2, margin2, grad, P, V, LP, LV)
+    psi = f + pen
+    if not np.isfinite(psi):
+        return 0, np.inf, STATUS_NOT_FINITE
+    lip = 0.0  # Lipschitz estimate for the gradient fallback, computed when first needed
+    it = 0
+    status = STATUS_MAX_ITER
+    res = _pg_norm(u, grad, lo, hi)
+    while True:
+        if res <= tol:
+            status = STATUS_CONVERGED
+            break
+        if it >= max_iter:
+            break
+        if monotonic_ns() >= deadline_ns:
+            status = STATUS_DEADLINE
+            break
+        eps = min(EPS_ACTIVE, res)
+        # Active set: free[i] = 0 -> the component goes to its bound.
+        for i in range(n):
+            if (u[i] <= lo[i] + eps and grad[i] > 0.0) or (u[i] >= hi[i] - eps and grad[i] < 0.0):
+                free[i] = 0.0
+            else:
+                free[i] = 1.0
+        # Newton on F with d_A = 0 (block-diagonal: a descent direction), A to the bounds.
+        kind = newton_direction_kernel(
+            u, grad, zeros, lo, hi, 0.0, direction, v0, qx, qu, qdu, dyn, cloud, counts, d2, gs, c, y, use_y,
+            nb_idx, nb_meta, r_list2, margin2, P, V, H2, gain, feed, Pm, pv, scratch, free, svec, work, d,
+            True,
+        )
+        accepted = False
+        for attempt in range(2):
+            if attempt == 0:
+                if kind == 0:
+                    continue
+                stats[3 + kind] += 1
+                tau = step_cap_kernel(d, dyn, cloud, counts, d2, gs, c, y, use_y, nb_idx, nb_meta,
+                                      np.sqrt(margin2), ENTRY_DEPTH_M, P, LP, LV)
+            else:
+                # Gradient fallback: d = -grad / L on the free set.
+                stats[1] += 1
+                if lip == 0.0:
+                    nd = 0.0
+                    for i in range(n):
+                        delta = max(1e-6 * abs(u[i]), 1e-6)
+                        unew[i] = u[i] + delta
+                        nd += delta * delta
+                    stats[6] += 1
+                    cost_grad_kernel(unew, v0, xref, uref, uprev, qx, qu, qdu, dyn, cloud, counts, d2, gs, c, y,
+                                     use_y, nb_idx, nb_meta, r_list2, margin2, gnew, P, V, LP, LV)
+                    ng = 0.0
+                    for i in range(n):
+                        dg = gnew[i] - grad[i]
+                        ng += dg * dg
+                    lip = max(np.sqrt(ng / nd), 1e-8)
+                for i in range(n):
+                    d[i] = -grad[i] / lip if free[i] > 0.0 else 0.0
+                tau = 1.0
+            gd_free = 0.0
+            for i in range(n):
+                if free[i] > 0.0:
+                    gd_free += grad[i] * d[i]
+            if gd_free >= 0.0 and attempt == 0:
+                continue  # not a descent direction (numerical trouble): fall back
+            for ls in range(_MAX_BACKTRACK):
+                move_a = 0.0
+                for i in range(n):
+                    if free[i] > 0.0:
+                        v = u[i] + tau * d[i]
+                        unew[i] = lo[i] if v < lo[i] else (hi[i] if v > hi[i] else v)
+                    else:
+                        unew[i] = lo[i] if grad[i] > 0.0 else hi[i]
+                        move_a += grad[i] * (unew[i] - u[i])
+                # Bertsekas' Armijo rule on the arc (both terms <= 0).
+                target = _SIGMA * (tau * gd_free + move_a)
+                stats[6] += 1
+                fn, pn, _ = cost_grad_kernel(unew, v0, xref, uref, uprev, qx, qu, qdu, dyn, cloud, counts, d2, gs, c,
+                                             y, use_y, nb_idx, nb_meta, r_list2, margin2, gnew, P, V, LP, LV)
+                psinew = fn + pn
+                if np.isfinite(psinew) and psinew <= psi + target:
+                    accepted = True
+                    if ls == 0 and tau == 1.0:
+                        stats[2] += 1
+                    break
+                tau *= 0.5
+            if accepted:
+                break
+        if not accepted:
+            # No decrease found even along the gradient: u is stationary to rounding.
+            status = STATUS_CONVERGED if res <= 10.0 * tol else STATUS_MAX_ITER
+            break
+        for i in range(n):
+            u[i] = unew[i]
+            grad[i] = gnew[i]
+        psi = psinew
+        res = _pg_norm(u, grad, lo, hi)
+        it += 1
+    return it, res, status
