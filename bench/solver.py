@@ -11,7 +11,9 @@ pcmpc configurations interleaved per instance and repeat, so machine noise hits 
     .venv/bin/python bench/solver.py --instances 5 --no-ipopt
 
 Prints a Markdown table: per method, horizon and instance kind, the median / p95 / max
-solve time over all solves (instances x repeats), median inner iterations, max
+solve time over all solves (instances x repeats), the max over instances of each
+instance's fastest repeat (the algorithmic worst case, free of the preemptions that
+dominate "max" on a shared machine), median inner iterations, max
 violation of d_s, and the worst cost ratio against IPOPT (same instance). Also prints the
 cold-start time of a fresh process (import + first controller step), with the compiled
 kernel cache warm and with it empty.
@@ -71,8 +73,11 @@ def summarise(rows, ref_costs=None):
         ratio = float("nan")
         if ref_costs is not None:
             ratio = max(rs[0].cost / ref_costs[(i.kind, i.seed)] for i, rs in sel)
+        # Per instance the fastest of its repeats: what the algorithm needs on that instance
+        # without the preemptions of a shared machine; its max is the algorithmic worst case.
+        best = np.array([min(r.solve_time_s for r in rs) for _, rs in sel]) * 1e3
         out[kind] = dict(
-            median=np.median(times), p95=np.percentile(times, 95), max=times.max(),
+            median=np.median(times), p95=np.percentile(times, 95), max=times.max(), worst_best=best.max(),
             iters=np.median(iters), viol=viol, ratio=ratio, converged=f"{ok}/{len(sel)}",
         )
     return out
@@ -111,8 +116,9 @@ def main(argv=None) -> int:
         cfg.horizon_steps,
     )
     print()
-    print("| solver | N | kind | median ms | p95 ms | max ms | median iters | max viol. mm | worst cost / IPOPT | converged |")
-    print("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
+    print("| solver | N | kind | median ms | p95 ms | max ms | max over instances of min over repeats ms "
+          "| median iters | max viol. mm | worst cost / IPOPT | converged |")
+    print("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
     for n in args.horizons:
         cfg = ControllerConfig(horizon_steps=n)
         instances = make_instances(args.instances, seed=1000, config=cfg)
@@ -129,6 +135,7 @@ def main(argv=None) -> int:
         for name, per_kind in table.items():
             for kind, s in per_kind.items():
                 print(f"| {name} | {n} | {kind} | {s['median']:.3f} | {s['p95']:.3f} | {s['max']:.3f} | "
+                      f"{s['worst_best']:.3f} | "
                       f"{s['iters']:.0f} | {s['viol']:.2f} | {s['ratio']:.5f} | {s['converged']} |")
         sys.stdout.flush()
     if not args.no_cold_start:

@@ -125,3 +125,14 @@ def test_yaml_errors_name_the_file(tmp_path, text, needle):
 def test_missing_file_is_a_clear_error(tmp_path):
     with pytest.raises(ValueError, match="cannot read"):
         load_config(tmp_path / "nope.yaml")
+
+
+def test_readme_configuration_block_is_the_default(tmp_path):
+    # The README shows the defaults as YAML: keep it true.
+    from pathlib import Path
+
+    text = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    block = text.split("```yaml\nhorizon_steps:", 1)[1].split("```", 1)[0]
+    path = tmp_path / "readme.yaml"
+    path.write_text("horizon_steps:" + block)
+    assert load_config(path) == ControllerConfig()

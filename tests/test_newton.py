@@ -265,3 +265,25 @@ def test_projected_newton_is_stationary_and_needs_few_iterations(method):
         it_pn += a.inner_iterations
         it_l += b.inner_iterations
     assert it_pn * 4 < it_l, (it_pn, it_l)
+
+
+def test_projected_newton_on_the_ground_configuration_uses_newton_steps():
+    # The ground robot locks z (lo = hi = 0) with zero z weights: its gradient is exactly 0
+    # at the bound. Such components must count as active, or H_FF is singular and every
+    # iteration falls back to a gradient step (a regression seen on BARN: 300-iteration
+    # caps instead of ~10 iterations).
+    from pcmpc.config import load_config
+    from pcmpc.sim.batch import builtin_config_path
+
+    cfg = load_config(builtin_config_path("ground_robot"))
+    assert cfg.limits.lower[2] == cfg.limits.upper[2] == 0.0
+    solver = PanocSolver(cfg.solver, cfg.horizon_steps)
+    for inst in make_instances(3, seed=700, config=cfg):
+        prob = inst.problem(cfg)
+        before = solver.stats.copy()
+        res = solver.solve(prob, time_budget_s=5.0)
+        used = solver.stats - before
+        assert res.status is SolveStatus.CONVERGED, res
+        assert np.all(res.inputs_mps[:, 2] == 0.0)
+        assert used[1] == 0, "no gradient fallback steps expected"
+        assert used[4] + used[5] >= res.inner_iterations  # a Newton direction every iteration

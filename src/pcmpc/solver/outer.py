@@ -1,7 +1,9 @@
-"""Outer loops for the safety constraints around PANOC: penalty method and ALM, compiled.
+"""Outer loops for the safety constraints: penalty method and ALM, compiled, around an
+inner solver of the penalised subproblem (SolverConfig.inner): projected Newton
+(solver.pnewton, default) or PANOC (solver.panoc, the paper's).
 
-Penalty (OpEn's penalty method, the paper's solver): minimise f + penalty term with PANOC,
-then, while some predicted position is closer than d - constraint_tolerance_m to a point,
+Penalty (OpEn's penalty method, the paper's solver): minimise f + penalty term with the
+inner solver, then, while some predicted position is closer than d - constraint_tolerance_m to a point,
 multiply c by penalty_update_factor and solve again from the last solution. The inner
 tolerance starts at initial_tolerance and shrinks by tolerance_update_factor per outer
 iteration; once feasible, further solves at the same penalty polish to the target
@@ -207,7 +209,10 @@ def outer_kernel(
 
 
 class PanocSolver:
-    """PANOC inside a penalty or augmented-Lagrangian outer loop.
+    """The OCP solver: projected Newton or PANOC (settings.inner) inside a penalty or
+    augmented-Lagrangian outer loop (settings.method). The name is historical: it ran PANOC
+    only; PANOC with L-BFGS, the paper's solver, is SolverConfig(inner="panoc",
+    direction="lbfgs").
 
     One instance owns the work arrays for a horizon of N steps and is reused across
     control steps (allocation-free inner loop). Not thread-safe: one per controller.

@@ -4,7 +4,7 @@ An alternative inner solver to PANOC for the same subproblem, min psi(u) over th
 with the same structured second-order information (solver.newton) but globalised on psi
 itself rather than on PANOC's forward-backward envelope:
 
-  * eps-active set A = {i : u_i within eps of a bound and grad_i pushing outward},
+  * eps-active set A = {i : u_i within eps of a bound and grad_i pushing outward or zero},
     eps = min(EPS_ACTIVE, |u - Pi(u - grad)|_inf);
   * direction: on the free set F, the Newton step H_FF d_F = -grad_F (Riccati, with the
     exact curvature scaled down until positive definite, then Gauss-Newton); the active
@@ -101,7 +101,9 @@ def pnewton_kernel(
         eps = min(EPS_ACTIVE, res)
         # Active set: free[i] = 0 -> the component goes to its bound.
         for i in range(n):
-            if (u[i] <= lo[i] + eps and grad[i] > 0.0) or (u[i] >= hi[i] - eps and grad[i] < 0.0):
+            # ">=": a component at its bound with a zero gradient (e.g. an axis locked by
+            # lo = hi with zero weights) stays there instead of making H_FF singular.
+            if (u[i] <= lo[i] + eps and grad[i] >= 0.0) or (u[i] >= hi[i] - eps and grad[i] <= 0.0):
                 free[i] = 0.0
             else:
                 free[i] = 1.0
