@@ -241,7 +241,7 @@ class OuterMethod(str, enum.Enum):
 
 
 class InnerDirection(str, enum.Enum):
-    """Direction of PANOC's line search (solver.panoc, solver.newton)."""
+    """Direction of the inner solver (solver.newton; L-BFGS for PANOC only)."""
 
     LBFGS = "lbfgs"  # L-BFGS on the fixed-point residual (the paper's / OpEn's PANOC)
     NEWTON = "newton"  # exact Hessian on the free inputs (Riccati), Gauss-Newton when indefinite
@@ -257,10 +257,12 @@ class InnerSolver(str, enum.Enum):
 
 @dataclass(frozen=True)
 class SolverConfig:
-    """PANOC (inner) inside a penalty or augmented-Lagrangian method (outer).
+    """An inner solver (projected Newton by default, or the paper's PANOC) inside a penalty
+    or augmented-Lagrangian method (outer).
 
-    tolerance: inner stop on the fixed-point residual  |u - T_gamma(u)|_inf / gamma, in units
-      of the cost gradient, for the last inner solve. initial_tolerance: the first inner
+    tolerance: inner stop on the projected-gradient residual (projected Newton:
+      |u - Pi(u - grad)|_inf; PANOC: |u - T_gamma(u)|_inf / gamma, its gamma -> 0 limit is
+      the same), in units of the cost gradient, for the last inner solve. initial_tolerance: the first inner
       solve's (a penalty that will grow needs no precise solve); each outer iteration
       multiplies it by tolerance_update_factor, down to tolerance. constraint_tolerance_m: the outer loop stops when no predicted
       position is closer than d_s - this to any point. inner: the subproblem solver
