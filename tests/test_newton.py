@@ -287,3 +287,24 @@ def test_projected_newton_on_the_ground_configuration_uses_newton_steps():
         assert np.all(res.inputs_mps[:, 2] == 0.0)
         assert used[1] == 0, "no gradient fallback steps expected"
         assert used[4] + used[5] >= res.inner_iterations  # a Newton direction every iteration
+
+
+def test_active_components_with_zero_gradient_stay_at_their_own_bound():
+    # z unweighted and unconstrained (the safety constraint is horizontal), box [-1, 1],
+    # warm start z = -1: the z gradient is exactly 0, so every z component is active at
+    # its lower bound and must stay there (not be sent to the opposite bound).
+    from pcmpc.config import WeightsConfig
+
+    cfg = ControllerConfig(
+        horizon_steps=N,
+        weights=WeightsConfig(state=(2, 2, 0, 8, 8, 0), input=(1, 1, 0), input_rate=(20, 20, 0)),
+        solver=SolverConfig(inner="projected_newton"),
+    )
+    solver = PanocSolver(cfg.solver, N)
+    for inst in make_instances(2, seed=800, config=cfg):
+        prob = inst.problem(cfg)
+        warm = np.zeros((N, 3))
+        warm[:, 2] = -1.0
+        res = solver.solve(prob, warm_start=warm, time_budget_s=5.0)
+        assert res.status is SolveStatus.CONVERGED, res
+        assert np.all(res.inputs_mps[:, 2] == -1.0)

@@ -154,7 +154,9 @@ def pnewton_kernel(
                         v = u[i] + tau * d[i]
                         unew[i] = lo[i] if v < lo[i] else (hi[i] if v > hi[i] else v)
                     else:
-                        unew[i] = lo[i] if grad[i] > 0.0 else hi[i]
+                        # the bound it is within eps of, in the direction of -grad (the same
+                        # test as the active set: lower bound first)
+                        unew[i] = lo[i] if (u[i] <= lo[i] + eps and grad[i] >= 0.0) else hi[i]
                         move_a += grad[i] * (unew[i] - u[i])
                 # Bertsekas' Armijo rule on the arc (both terms <= 0).
                 target = _SIGMA * (tau * gd_free + move_a)
