@@ -172,6 +172,12 @@ def main(argv: Sequence[str] | None = None) -> int:
             rclpy.spin(node)
         except (KeyboardInterrupt, ExternalShutdownException):
             pass
+        except Exception:
+            # A SIGINT / SIGTERM that shuts the context down while the executor builds its
+            # wait set surfaces as RCLError ("the given context is not valid"): that is a
+            # normal shutdown. Anything raised while the context is still valid is a bug.
+            if rclpy.ok():
+                raise
         finally:
             node.destroy_node()
         return 0
