@@ -308,3 +308,18 @@ def test_active_components_with_zero_gradient_stay_at_their_own_bound():
         res = solver.solve(prob, warm_start=warm, time_budget_s=5.0)
         assert res.status is SolveStatus.CONVERGED, res
         assert np.all(res.inputs_mps[:, 2] == -1.0)
+
+
+def test_projected_newton_converges_where_a_full_snap_to_the_bounds_fails():
+    # N = 60 corridor (seed 1000): at c = 2.5e5 a point appears where sending the active
+    # components all the way to their bounds (up to 1 mm) raises psi by more than any
+    # step gains, for every tau; before the arc shrank that move with tau, both the Newton
+    # and the gradient search failed there and the solve ended at the outer cap.
+    from pcmpc.sim.instances import make_instance
+    from pcmpc.sim.lidar import LidarConfig
+
+    cfg = ControllerConfig(horizon_steps=60)
+    inst = make_instance("maze", 1000, cfg, lidar=LidarConfig(num_beams=360, max_range_m=12.0))
+    res = PanocSolver(cfg.solver, 60).solve(inst.problem(cfg), time_budget_s=10.0)
+    assert res.status is SolveStatus.CONVERGED, res
+    assert res.max_violation_m < 5e-3

@@ -10,7 +10,9 @@ itself rather than on PANOC's forward-backward envelope:
     exact curvature scaled down until positive definite, then Gauss-Newton); the active
     components go to their bound (the block-diagonal choice of Bertsekas' method, which
     makes d a descent direction whenever H_FF is positive definite);
-  * Armijo search along the projection arc u(tau) = Pi(u + tau d):
+  * Armijo search along the arc u_F(tau) = Pi(u_F + tau d_F),
+    u_A(tau) = u_A + min(1, 16 tau) (b_A - u_A) with b_A the bounds the active components
+    are at:
         psi(u(tau)) <= psi(u) + sigma [tau grad_F . d_F + grad_A . (u_A(tau) - u_A)],
     tau from the entry-depth cap (step_cap_kernel) halving; if no tau passes, a projected
     gradient step with the same search (steepest descent scaled by a Lipschitz estimate).
@@ -40,6 +42,7 @@ __all__ = ["pnewton_kernel", "EPS_ACTIVE"]
 EPS_ACTIVE = 1e-3
 _SIGMA = 1e-4
 _MAX_BACKTRACK = 30
+_SNAP = 16.0  # active components reach their bound for tau >= 1 / _SNAP
 
 
 @nb.njit(cache=True, nogil=True)
@@ -154,9 +157,13 @@ def pnewton_kernel(
                         v = u[i] + tau * d[i]
                         unew[i] = lo[i] if v < lo[i] else (hi[i] if v > hi[i] else v)
                     else:
-                        # the bound it is within eps of, in the direction of -grad (the same
-                        # test as the active set: lower bound first)
-                        unew[i] = lo[i] if (u[i] <= lo[i] + eps and grad[i] >= 0.0) else hi[i]
+                        # Towards the bound it is within eps of (the active-set test, lower
+                        # bound first): all the way for tau >= 1 / _SNAP, then by the
+                        # fraction _SNAP tau (Bertsekas' arc with a large D_A): a jump that
+                        # did not shrink with tau could make every trial fail where the
+                        # curvature is large.
+                        bnd = lo[i] if (u[i] <= lo[i] + eps and grad[i] >= 0.0) else hi[i]
+                        unew[i] = u[i] + min(1.0, _SNAP * tau) * (bnd - u[i])
                         move_a += grad[i] * (unew[i] - u[i])
                 # Bertsekas' Armijo rule on the arc (both terms <= 0).
                 target = _SIGMA * (tau * gd_free + move_a)
