@@ -68,7 +68,7 @@ class NewtonWork:
 
     H2 (N+1, 2, 2, 2): per step, [Gauss-Newton, curvature] 2 x 2 position Hessians of the
     safety term; gain (N, 3, 9) and feed (N, 3): the Riccati feedback; Pm (2, 9, 9) and
-    pv (2, 9): value-function matrix and vector (double buffer); scratch (4, 9, 9);
+    pv (2, 9): value-function matrix and vector (double buffer); scratch (3, 9, 9);
     free (3N,) 1.0 where the input component is free; s (10,): s[:9] the forward-pass
     state, s[9] the curvature weight theta of the last direction (next start: twice it).
     """
@@ -80,7 +80,7 @@ class NewtonWork:
         self.feed = np.zeros((n, 3))
         self.Pm = np.zeros((2, _NS, _NS))
         self.pv = np.zeros((2, _NS))
-        self.scratch = np.zeros((4, _NS, _NS))
+        self.scratch = np.zeros((3, _NS, _NS))
         self.free = np.zeros(3 * n)
         self.s = np.zeros(_NS + 1)
         self.s[_NS] = 1.0

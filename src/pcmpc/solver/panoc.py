@@ -63,6 +63,28 @@ def _dot(a, b):  # pragma: no cover
 
 
 @nb.njit(cache=True, nogil=True)
+def fd_lipschitz(x, grad, v0, xref, uref, uprev, qx, qu, qdu, dyn, cloud, counts, d2, gs, c, y, use_y,
+                 nb_idx, nb_meta, r_list2, margin2, xplus, gplus, P, V, LP, LV, stats):  # pragma: no cover
+    """Lipschitz estimate |grad psi(x + delta) - grad psi(x)| / |delta| of the gradient at x
+    (grad = grad psi(x)), delta_i = max(1e-6 |x_i|, 1e-6); xplus, gplus (3N,) work. Counts
+    one evaluation in stats[6]. May be non-finite; the caller clamps."""
+    n = x.shape[0]
+    nd = 0.0
+    for i in range(n):
+        delta = max(1e-6 * abs(x[i]), 1e-6)
+        xplus[i] = x[i] + delta
+        nd += delta * delta
+    stats[6] += 1
+    cost_grad_kernel(xplus, v0, xref, uref, uprev, qx, qu, qdu, dyn, cloud, counts, d2, gs, c, y, use_y, nb_idx,
+                     nb_meta, r_list2, margin2, gplus, P, V, LP, LV)
+    ng = 0.0
+    for i in range(n):
+        dg = gplus[i] - grad[i]
+        ng += dg * dg
+    return np.sqrt(ng / nd)
+
+
+@nb.njit(cache=True, nogil=True)
 def panoc_kernel(
     u, lo, hi, v0, xref, uref, uprev, qx, qu, qdu, dyn, cloud, counts, d2, gs, c, y, use_y,
     nb_idx, nb_meta, r_list2, margin2,
@@ -117,18 +139,8 @@ def panoc_kernel(
     psi = f + pen
     if not np.isfinite(psi):
         return 0, np.inf, STATUS_NOT_FINITE
-    nd = 0.0
-    for i in range(n):
-        delta = max(1e-6 * abs(tmp[i]), 1e-6)
-        unew[i] = tmp[i] + delta
-        nd += delta * delta
-    stats[6] += 1
-    cost_grad_kernel(unew, v0, xref, uref, uprev, qx, qu, qdu, dyn, cloud, counts, d2, gs, c, y, use_y, nb_idx, nb_meta, r_list2, margin2, gtmp, P, V, LP, LV)
-    ng = 0.0
-    for i in range(n):
-        dg = gtmp[i] - grad[i]
-        ng += dg * dg
-    lip = np.sqrt(ng / nd)
+    lip = fd_lipschitz(tmp, grad, v0, xref, uref, uprev, qx, qu, qdu, dyn, cloud, counts, d2, gs, c, y, use_y,
+                       nb_idx, nb_meta, r_list2, margin2, unew, gtmp, P, V, LP, LV, stats)
     if not np.isfinite(lip):
         return 0, np.inf, STATUS_NOT_FINITE
     if lip < 1e-8:

@@ -34,7 +34,7 @@ import numpy as np
 from ..problem import cost_grad_kernel
 from .clock import monotonic_ns
 from .newton import ENTRY_DEPTH_M, newton_direction_kernel, step_cap_kernel
-from .panoc import STATUS_CONVERGED, STATUS_DEADLINE, STATUS_MAX_ITER, STATUS_NOT_FINITE, _dot
+from .panoc import STATUS_CONVERGED, STATUS_DEADLINE, STATUS_MAX_ITER, STATUS_NOT_FINITE, fd_lipschitz
 
 __all__ = ["pnewton_kernel", "EPS_ACTIVE"]
 
@@ -65,7 +65,7 @@ def pnewton_kernel(
     direction, H2, gain, feed, Pm, pv, scratch, free, svec,
 ):  # pragma: no cover - compiled
     """Projected Newton from u (3N,), in place (u stays in the box). Same arguments as
-    panoc_kernel where they coincide; W (>= 6, 3N) work; stats as in panoc_kernel
+    panoc_kernel where they coincide; W (>= 7, 3N) work; stats as in panoc_kernel
     ([.., tau = 0 (gradient fallback) steps, full steps, .., curvature directions,
     Gauss-Newton directions, evaluations]). Returns (iterations, projected-gradient
     norm, status code)."""
@@ -76,6 +76,7 @@ def pnewton_kernel(
     d = W[3]
     zeros = W[4]
     work = W[5]
+    bound = W[6]  # for active components: the bound they go to
     for j in range(nb_meta.shape[0]):
         nb_meta[j, 2] = -1.0
     for i in range(n):
@@ -106,8 +107,12 @@ def pnewton_kernel(
         for i in range(n):
             # ">=": a component at its bound with a zero gradient (e.g. an axis locked by
             # lo = hi with zero weights) stays there instead of making H_FF singular.
-            if (u[i] <= lo[i] + eps and grad[i] >= 0.0) or (u[i] >= hi[i] - eps and grad[i] <= 0.0):
+            if u[i] <= lo[i] + eps and grad[i] >= 0.0:
                 free[i] = 0.0
+                bound[i] = lo[i]
+            elif u[i] >= hi[i] - eps and grad[i] <= 0.0:
+                free[i] = 0.0
+                bound[i] = hi[i]
             else:
                 free[i] = 1.0
         # Newton on F with d_A = 0 (block-diagonal: a descent direction), A to the bounds.
@@ -128,19 +133,9 @@ def pnewton_kernel(
                 # Gradient fallback: d = -grad / L on the free set.
                 stats[1] += 1
                 if lip == 0.0:
-                    nd = 0.0
-                    for i in range(n):
-                        delta = max(1e-6 * abs(u[i]), 1e-6)
-                        unew[i] = u[i] + delta
-                        nd += delta * delta
-                    stats[6] += 1
-                    cost_grad_kernel(unew, v0, xref, uref, uprev, qx, qu, qdu, dyn, cloud, counts, d2, gs, c, y,
-                                     use_y, nb_idx, nb_meta, r_list2, margin2, gnew, P, V, LP, LV)
-                    ng = 0.0
-                    for i in range(n):
-                        dg = gnew[i] - grad[i]
-                        ng += dg * dg
-                    lip = max(np.sqrt(ng / nd), 1e-8)
+                    lip = max(fd_lipschitz(u, grad, v0, xref, uref, uprev, qx, qu, qdu, dyn, cloud, counts, d2, gs,
+                                           c, y, use_y, nb_idx, nb_meta, r_list2, margin2, unew, gnew, P, V, LP, LV,
+                                           stats), 1e-8)
                 for i in range(n):
                     d[i] = -grad[i] / lip if free[i] > 0.0 else 0.0
                 tau = 1.0
@@ -157,13 +152,11 @@ def pnewton_kernel(
                         v = u[i] + tau * d[i]
                         unew[i] = lo[i] if v < lo[i] else (hi[i] if v > hi[i] else v)
                     else:
-                        # Towards the bound it is within eps of (the active-set test, lower
-                        # bound first): all the way for tau >= 1 / _SNAP, then by the
+                        # Towards its bound: all the way for tau >= 1 / _SNAP, then by the
                         # fraction _SNAP tau (Bertsekas' arc with a large D_A): a jump that
                         # did not shrink with tau could make every trial fail where the
                         # curvature is large.
-                        bnd = lo[i] if (u[i] <= lo[i] + eps and grad[i] >= 0.0) else hi[i]
-                        unew[i] = u[i] + min(1.0, _SNAP * tau) * (bnd - u[i])
+                        unew[i] = u[i] + min(1.0, _SNAP * tau) * (bound[i] - u[i])
                         move_a += grad[i] * (unew[i] - u[i])
                 # Bertsekas' Armijo rule on the arc (both terms <= 0).
                 target = _SIGMA * (tau * gd_free + move_a)
