@@ -1,13 +1,20 @@
 """Shared helpers of the benchmark scripts: the machine line, the command line, a
 progress bar on stderr (the tables go to stdout), and the named solver configurations
-that the tables compare."""
+that the tables compare; ``load_baseline`` imports another commit's pcmpc beside this one
+(for before/after tables measured in one run)."""
 
 from __future__ import annotations
 
+import importlib
+import io
 import os
 import platform
+import shutil
+import subprocess
 import sys
+import tarfile
 import time
+from pathlib import Path
 
 from tqdm import tqdm
 
@@ -62,3 +69,64 @@ def machine_line() -> str:
 def command_line(argv) -> str:
     rest = list(argv) if argv is not None else sys.argv[1:]
     return " ".join([os.path.relpath(sys.executable), os.path.relpath(sys.argv[0]), *rest])
+
+
+def load_baseline(rev: str):
+    """Import pcmpc as it was at git revision ``rev`` as the package ``pcmpc_baseline``,
+    beside the current one (same process, so both are measured in one interleaved run).
+
+    The tree is extracted with ``git archive`` into ~/.cache/pcmpc-baseline/<commit>/ and
+    reused (with its compiled-kernel cache) on the next run. Only the core is meant to be
+    used from it (config, problem, solver): its modules import each other relatively.
+    """
+    root = Path(__file__).resolve().parent.parent
+    sha = subprocess.run(["git", "-C", str(root), "rev-parse", rev], capture_output=True, text=True,
+                         check=True).stdout.strip()
+    base = Path.home() / ".cache" / "pcmpc-baseline" / sha
+    pkg = base / "pcmpc_baseline"
+    if not pkg.is_dir():
+        data = subprocess.run(["git", "-C", str(root), "archive", sha, "src/pcmpc"], capture_output=True,
+                              check=True).stdout
+        tmp = base.with_name(sha + ".tmp")
+        shutil.rmtree(tmp, ignore_errors=True)
+        with tarfile.open(fileobj=io.BytesIO(data)) as tar:
+            tar.extractall(tmp, filter="data")
+        (tmp / "src" / "pcmpc").rename(tmp / "pcmpc_baseline")
+        shutil.rmtree(base, ignore_errors=True)
+        tmp.rename(base)
+    if str(base) not in sys.path:
+        sys.path.insert(0, str(base))
+    return importlib.import_module("pcmpc_baseline")
+
+
+def baseline_factory(rev: str, settings: SolverConfig):
+    """A factory cfg -> solver-like object that solves this checkout's Problem instances
+    with revision ``rev``'s default solver class and ``settings`` (rebuilt as that
+    revision's config from the same dictionary)."""
+    old = load_baseline(rev)
+    from pcmpc_baseline.config import ControllerConfig as OldConfig
+    from pcmpc_baseline.problem import Problem as OldProblem
+    solver_mod = importlib.import_module("pcmpc_baseline.solver")
+    cls = getattr(solver_mod, "PenaltySolver", None) or getattr(solver_mod, "PanocSolver")
+
+    class _Baseline:
+        def __init__(self, cfg):
+            d = cfg.to_dict()
+            d["solver"] = _plain(settings)
+            self.cfg = OldConfig.from_dict(d)
+            self.solver = cls(self.cfg.solver, self.cfg.horizon_steps)
+
+        def solve(self, problem, warm_start=None, time_budget_s=None):
+            p = OldProblem.build(self.cfg, problem.velocity_mps, problem.reference, problem.cloud_m,
+                                 previous_input_mps=problem.previous_input_mps,
+                                 input_reference_mps=problem.input_reference_mps)
+            return self.solver.solve(p, warm_start, time_budget_s)
+
+    del old
+    return _Baseline
+
+
+def _plain(settings: SolverConfig) -> dict:
+    from pcmpc.config import ControllerConfig
+
+    return ControllerConfig(solver=settings).to_dict()["solver"]

@@ -8,7 +8,7 @@ Every solve is a cold start (zero inputs). Solves are interleaved: for each inst
 repeat r runs every solver once in turn, so that machine noise hits all alike.
 
 Solvers:
-  pcmpc default   PanocSolver(ControllerConfig(horizon_steps=N).solver, N)  (penalty,
+  pcmpc default   PenaltySolver(ControllerConfig(horizon_steps=N).solver, N)  (penalty,
                   projected Newton)
   pcmpc ...       the configurations of bench/_common.py SOLVERS: ALM with projected
                   Newton, PANOC with Newton directions, and the paper's PANOC (L-BFGS)
@@ -48,7 +48,7 @@ import numpy as np
 
 from pcmpc.config import ControllerConfig
 from pcmpc.sim.instances import KINDS, make_instances
-from pcmpc.solver import PanocSolver
+from pcmpc.solver import PenaltySolver
 from _common import SOLVERS, command_line, describe, machine_line, progress  # noqa: E402  (bench/ is on sys.path)
 
 
@@ -64,9 +64,9 @@ def versions() -> str:
 
 def make_solvers(n: int, args) -> dict:
     cfg = ControllerConfig(horizon_steps=n)
-    solvers = {f"pcmpc default ({describe(cfg.solver)})": (PanocSolver(cfg.solver, n), args.repeats)}
+    solvers = {f"pcmpc default ({describe(cfg.solver)})": (PenaltySolver(cfg.solver, n), args.repeats)}
     for name in ("ALM, projected Newton", "penalty, PANOC + Newton", "penalty, PANOC + L-BFGS (the paper's)"):
-        solvers[f"pcmpc {name}"] = (PanocSolver(SOLVERS[name], n), args.repeats)
+        solvers[f"pcmpc {name}"] = (PenaltySolver(SOLVERS[name], n), args.repeats)
     if not args.no_ipopt:
         from pcmpc.solver.ipopt import IpoptSolver
 

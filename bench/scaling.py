@@ -10,7 +10,7 @@ only the lidar's resolution changes). Two cloud configurations:
   reduction off  ControllerConfig(horizon_steps=N, cloud=CloudConfig(reduction_spacing_m=0.0))
 
 Both keep the exact culling (points no admissible input can bring within d are dropped).
-Solver: PanocSolver(config.solver, N) with SolverConfig() (--solver: another of
+Solver: PenaltySolver(config.solver, N) with SolverConfig() (--solver: another of
 bench/_common.py SOLVERS, e.g. panoc-lbfgs, the paper's PANOC), cold
 start, time budget --time-budget (default 10 s, so that the growth is measured rather than
 the 50 ms default deadline). For each instance and repeat, every (M, reduction) pair runs
@@ -39,7 +39,7 @@ from pcmpc.config import CloudConfig, ControllerConfig, SolverConfig
 from pcmpc.problem import Problem
 from pcmpc.sim.instances import KINDS, make_instance
 from pcmpc.sim.lidar import LidarConfig
-from pcmpc.solver import PanocSolver
+from pcmpc.solver import PenaltySolver
 from _common import SOLVER_KEYS, SOLVERS, command_line, describe, machine_line, progress  # noqa: E402  (bench/ is on sys.path)
 
 REDUCTIONS = ("on", "off")
@@ -62,7 +62,7 @@ def slope(points, values) -> float:
 def run_horizon(n: int, args, bar) -> dict:
     """{(reduction, M): dict(build=[s], solve=[s], iters=[], reduced=[], converged=[bool])}."""
     cfgs = {red: config_for(n, red, SOLVERS[SOLVER_KEYS[args.solver]]) for red in REDUCTIONS}
-    solvers = {red: PanocSolver(cfg.solver, n) for red, cfg in cfgs.items()}
+    solvers = {red: PenaltySolver(cfg.solver, n) for red, cfg in cfgs.items()}
     out = {(red, m): dict(build=[], solve=[], iters=[], reduced=[], converged=[]) for red in REDUCTIONS for m in args.points}
     for kind in KINDS:
         for seed in range(args.seed, args.seed + args.instances):

@@ -9,6 +9,8 @@ pcmpc configurations interleaved per instance and repeat, so machine noise hits 
 
     .venv/bin/python bench/solver.py                    # N = 20 and 40, 20 instances per kind
     .venv/bin/python bench/solver.py --instances 5 --no-ipopt
+    .venv/bin/python bench/solver.py --no-ipopt --baseline 9f89af5 --solvers default panoc-lbfgs
+                     # before / after: another commit's solver (same configurations) interleaved
 
 Prints a Markdown table: per method, horizon and instance kind, the median / p95 / max
 solve time over all solves (instances x repeats), the max over instances of each
@@ -32,9 +34,9 @@ import numpy as np
 
 from pcmpc.config import ControllerConfig, SolverConfig
 from pcmpc.sim.instances import KINDS, make_instances
-from pcmpc.solver import PanocSolver
+from pcmpc.solver import PenaltySolver
 
-from _common import SOLVERS, command_line, describe, machine_line, progress  # noqa: E402  (bench/ is on sys.path)
+from _common import SOLVER_KEYS, SOLVERS, baseline_factory, command_line, describe, machine_line, progress  # noqa: E402  (bench/ is on sys.path)
 
 
 def run_solver(name, solver_factory, instances, cfg, repeats):
@@ -103,18 +105,33 @@ def main(argv=None) -> int:
     ap.add_argument("--horizons", type=int, nargs="+", default=[20, 40])
     ap.add_argument("--no-ipopt", action="store_true", help="skip the IPOPT reference")
     ap.add_argument("--no-cold-start", action="store_true")
+    ap.add_argument("--solvers", nargs="+", choices=sorted(SOLVER_KEYS), default=None,
+                    help="only these named configurations (default: all, plus the paper-like penalty schedule)")
+    ap.add_argument("--baseline", metavar="REV", default=None,
+                    help="also run git revision REV's solver on the same configurations, interleaved")
     args = ap.parse_args(argv)
 
     print(f"# pcmpc solver benchmark — {machine_line()}")
     print(f"# command: {command_line(argv)}")
-    methods = {f"pcmpc default ({describe(SolverConfig())})": lambda cfg: PanocSolver(cfg.solver, cfg.horizon_steps)}
-    for name, settings in SOLVERS.items():
-        if name != "default" and settings != SolverConfig():
-            methods[f"pcmpc {name}"] = lambda cfg, st=settings: PanocSolver(st, cfg.horizon_steps)
-    methods["pcmpc PANOC + L-BFGS, paper-like c0=1, x1.75"] = lambda cfg: PanocSolver(
-        SolverConfig(inner="panoc", direction="lbfgs", initial_penalty=1.0, penalty_update_factor=1.75),
-        cfg.horizon_steps,
-    )
+    chosen = [SOLVER_KEYS[k] for k in args.solvers] if args.solvers else list(SOLVERS)
+    methods = {}
+    for name in chosen:
+        settings = SOLVERS[name]
+        if name == "default":
+            label = f"pcmpc default ({describe(settings)})"
+        elif settings == SolverConfig():
+            continue  # the default under another name
+        else:
+            label = f"pcmpc {name}"
+        methods[label] = lambda cfg, st=settings: PenaltySolver(st, cfg.horizon_steps)
+        if args.baseline:
+            cls = baseline_factory(args.baseline, settings)
+            methods[f"baseline {args.baseline}: {label.removeprefix('pcmpc ')}"] = cls
+    if not args.solvers:
+        methods["pcmpc PANOC + L-BFGS, paper-like c0=1, x1.75"] = lambda cfg: PenaltySolver(
+            SolverConfig(inner="panoc", direction="lbfgs", initial_penalty=1.0, penalty_update_factor=1.75),
+            cfg.horizon_steps,
+        )
     print()
     print("| solver | N | kind | median ms | p95 ms | max ms | max over instances of min over repeats ms "
           "| median iters | max viol. mm | worst cost / IPOPT | converged |")

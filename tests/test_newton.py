@@ -1,4 +1,4 @@
-"""Structured Newton directions (pcmpc.solver.newton) against independent references.
+"""Structured Newton directions (pcmpc.solver.directions) against independent references.
 
 * The Riccati solve is checked against a dense solve with the Hessian built by central
   finite differences of the gradient (exact-curvature mode) and against a Gauss-Newton
@@ -12,16 +12,13 @@ import pytest
 
 from pcmpc.config import ControllerConfig, SolverConfig
 from pcmpc.model import prediction_matrices
-from pcmpc.problem import Problem, neighbour_lists
+from pcmpc.kernel_data import NO_MULTIPLIERS, NeighbourLists, NewtonWork, Penalty, Rollout
+from pcmpc.problem import Problem
 from pcmpc.sim.instances import make_instances
-from pcmpc.solver import PanocSolver, SolveStatus
-from pcmpc.solver.newton import (
-    NewtonWork,
-    _masked_inverse,
-    position_hessians_kernel,
-    riccati_direction_kernel,
-    step_cap_kernel,
-)
+from pcmpc.solver import PenaltySolver, SolveStatus
+from pcmpc.solver.common import STAT_CURVATURE_DIRECTIONS, STAT_FALLBACK_STEPS, STAT_GAUSS_NEWTON_DIRECTIONS
+from pcmpc.solver.directions import position_hessians_kernel, riccati_direction_kernel, step_cap_kernel
+from pcmpc.solver.directions.riccati import _masked_inverse
 
 N = 12
 CFG = ControllerConfig(horizon_steps=N)
@@ -33,15 +30,10 @@ def _setup(c, seed=0):
     rng = np.random.default_rng(seed)
     # A sequence heading forward, so that several steps come within d of the cloud.
     u = np.tile([1.3, 0.0, 0.0], (N, 1)) + 0.2 * rng.standard_normal((N, 3))
-    work = NewtonWork(N)
-    args = prob.kernel_args()
-    v0, _, _, _, qx, qu, qdu, dyn, cloud, counts, d2, gs = args
-    nb_idx, nb_meta = neighbour_lists(N, cloud.shape[0])
-    P = np.zeros((N + 1, 3))
-    V = np.zeros((N + 1, 3))
-    r_list2 = (prob.distance_m + 0.3) ** 2
-    active = position_hessians_kernel(u.reshape(-1), v0, dyn, cloud, counts, d2, gs, c, np.zeros((1, 1)), False,
-                                      nb_idx, nb_meta, r_list2, 0.09, P, V, work.H2)
+    work = NewtonWork.create(N)
+    lists = NeighbourLists.create(N, prob.cloud_m.shape[0])
+    pen = Penalty(c, NO_MULTIPLIERS, False, (prob.distance_m + 0.3) ** 2, 0.09)
+    active = position_hessians_kernel(u.reshape(-1), prob.kernel_data(), pen, lists, Rollout.create(N), work.H2)
     return prob, u, work, active, rng
 
 
@@ -70,11 +62,9 @@ def _reference_direction(H, g, fixed, free):
 
 
 def _riccati(prob, work, g, fixed, free, curvature):
-    _, _, _, _, qx, qu, qdu, dyn, *_ = prob.kernel_args()
-    H2, gain, feed, Pm, pv, scratch, free_buf, s = work.arrays()
-    free_buf[:] = free
+    work.free[:] = free
     d = np.zeros_like(g)
-    ok = riccati_direction_kernel(g, fixed, free_buf, qx, qu, qdu, dyn, H2, curvature, gain, feed, Pm, pv, scratch, s, d)
+    ok = riccati_direction_kernel(g, fixed, prob.kernel_data(), work, curvature, d)
     return ok, d
 
 
@@ -110,7 +100,7 @@ def test_gauss_newton_direction_matches_assembled_hessian():
     H = _fd_hessian(free_prob, u, c)
     pred = prediction_matrices(CFG.model, N)
     P, _ = prob.predict(u)
-    gs, d2 = prob.gscale, prob.d2
+    gs, d2 = 0.5 / prob.distance_m, prob.distance_m**2  # the constraint scale 1 / (2 d) and d^2
     for j in range(2, N + 1):
         for o in prob.cloud_m[: prob.step_counts[j]]:
             diff = P[j, :2] - o
@@ -169,28 +159,23 @@ def test_step_cap_stops_at_entry_depth():
     ox = 1.2
     prob = Problem.build(CFG, np.zeros(3), np.array([5.0, 0, 0]), np.array([[ox, 0.0]]))
     assert prob.step_counts[-1] == 1
-    v0, _, _, _, _, _, _, dyn, cloud, counts, d2, gs = prob.kernel_args()
-    nb_idx, nb_meta = neighbour_lists(N, 1)
-    P = np.zeros((N + 1, 3))
-    V = np.zeros((N + 1, 3))
-    work = NewtonWork(N)
+    ocp = prob.kernel_data()
+    lists = NeighbourLists.create(N, 1)
+    pen = Penalty(1e4, NO_MULTIPLIERS, False, (prob.distance_m + 0.3) ** 2, 0.09)
+    ro = Rollout.create(N)
+    work = NewtonWork.create(N)
     x = np.zeros(3 * N)
-    position_hessians_kernel(x, v0, dyn, cloud, counts, d2, gs, 1e4, np.zeros((1, 1)), False, nb_idx, nb_meta,
-                             (prob.distance_m + 0.3) ** 2, 0.09, P, V, work.H2)
+    position_hessians_kernel(x, ocp, pen, lists, ro, work.H2)
     d = np.tile([1.0, 0.0, 0.0], N)
     depth = 0.02
-    DP = np.zeros((N + 1, 3))
-    DV = np.zeros((N + 1, 3))
-    tau = step_cap_kernel(d, dyn, cloud, counts, d2, gs, 1e4, np.zeros((1, 1)), False, nb_idx, nb_meta, 0.3, depth,
-                          P, DP, DV)
+    tau = step_cap_kernel(d, ocp, pen, lists, 0.3, depth, ro)
     assert 0.0 < tau < 1.0
     Pt, _ = prob.predict((x + tau * d).reshape(N, 3))
     dist = np.hypot(Pt[2:, 0] - ox, Pt[2:, 1])
     # The deepest position sits exactly at d - depth (root of a quadratic: rounding only).
     assert dist.min() == pytest.approx(prob.distance_m - depth, abs=1e-9)
     # Moving away from the point is not capped.
-    tau_away = step_cap_kernel(-d, dyn, cloud, counts, d2, gs, 1e4, np.zeros((1, 1)), False, nb_idx, nb_meta, 0.3,
-                               depth, P, DP, DV)
+    tau_away = step_cap_kernel(-d, ocp, pen, lists, 0.3, depth, ro)
     assert tau_away == 1.0
 
 
@@ -200,8 +185,8 @@ def test_newton_panoc_needs_fewer_iterations(direction):
     # relative: both stop at tolerance 1e-2 on the same local minimum) and the Newton
     # direction needs several times fewer inner iterations (the reason it exists).
     cfg = ControllerConfig(horizon_steps=20)
-    lbfgs = PanocSolver(SolverConfig(inner="panoc", direction="lbfgs"), 20)
-    newton = PanocSolver(SolverConfig(inner="panoc", direction=direction), 20)
+    lbfgs = PenaltySolver(SolverConfig(inner="panoc", direction="lbfgs"), 20)
+    newton = PenaltySolver(SolverConfig(inner="panoc", direction=direction), 20)
     it_l = it_n = 0
     for inst in make_instances(3, seed=400, config=cfg):
         prob = inst.problem(cfg)
@@ -213,7 +198,7 @@ def test_newton_panoc_needs_fewer_iterations(direction):
         it_l += a.inner_iterations
         it_n += b.inner_iterations
     assert it_n * 2 < it_l, (it_n, it_l)
-    assert newton.stats[4] + newton.stats[5] > 0  # Newton directions were used
+    assert newton.stats[STAT_CURVATURE_DIRECTIONS] + newton.stats[STAT_GAUSS_NEWTON_DIRECTIONS] > 0  # Newton directions were used
 
 
 def _projected_gradient(prob, u, c):
@@ -235,12 +220,12 @@ def test_projected_newton_falls_back_to_gradient_steps_on_a_singular_hessian():
         weights=WeightsConfig(state=(1, 1, 1, 0, 0, 0), input=(0, 0, 0), input_rate=(0, 0, 0)),
         solver=SolverConfig(inner="projected_newton", max_inner_iterations=2000),
     )
-    solver = PanocSolver(cfg.solver, N)
+    solver = PenaltySolver(cfg.solver, N)
     inst = make_instances(1, seed=500, config=cfg)[0]
     prob = inst.problem(cfg)
     res = solver.solve(prob, time_budget_s=5.0)
     assert res.status is SolveStatus.CONVERGED, res
-    assert solver.stats[1] > 0  # gradient-fallback steps were taken
+    assert solver.stats[STAT_FALLBACK_STEPS] > 0  # gradient-fallback steps were taken
     assert res.max_violation_m < 5e-3
     # Stationary for the final penalised subproblem, to the solver's tolerance.
     assert _projected_gradient(prob, res.inputs_mps, res.penalty) <= cfg.solver.tolerance
@@ -249,8 +234,8 @@ def test_projected_newton_falls_back_to_gradient_steps_on_a_singular_hessian():
 @pytest.mark.parametrize("method", ["penalty", "alm"])
 def test_projected_newton_is_stationary_and_needs_few_iterations(method):
     cfg = ControllerConfig(horizon_steps=40)
-    pn = PanocSolver(SolverConfig(inner="projected_newton", method=method), 40)
-    lbfgs = PanocSolver(SolverConfig(inner="panoc", direction="lbfgs", method=method), 40)
+    pn = PenaltySolver(SolverConfig(inner="projected_newton", method=method), 40)
+    lbfgs = PenaltySolver(SolverConfig(inner="panoc", direction="lbfgs", method=method), 40)
     it_pn = it_l = 0
     for inst in make_instances(3, seed=600, config=cfg):
         prob = inst.problem(cfg)
@@ -277,7 +262,7 @@ def test_projected_newton_on_the_ground_configuration_uses_newton_steps():
 
     cfg = load_config(builtin_config_path("ground_robot"))
     assert cfg.limits.lower[2] == cfg.limits.upper[2] == 0.0
-    solver = PanocSolver(cfg.solver, cfg.horizon_steps)
+    solver = PenaltySolver(cfg.solver, cfg.horizon_steps)
     for inst in make_instances(3, seed=700, config=cfg):
         prob = inst.problem(cfg)
         before = solver.stats.copy()
@@ -300,7 +285,7 @@ def test_active_components_with_zero_gradient_stay_at_their_own_bound():
         weights=WeightsConfig(state=(2, 2, 0, 8, 8, 0), input=(1, 1, 0), input_rate=(20, 20, 0)),
         solver=SolverConfig(inner="projected_newton"),
     )
-    solver = PanocSolver(cfg.solver, N)
+    solver = PenaltySolver(cfg.solver, N)
     for inst in make_instances(2, seed=800, config=cfg):
         prob = inst.problem(cfg)
         warm = np.zeros((N, 3))
@@ -320,6 +305,6 @@ def test_projected_newton_converges_where_a_full_snap_to_the_bounds_fails():
 
     cfg = ControllerConfig(horizon_steps=60)
     inst = make_instance("maze", 1000, cfg, lidar=LidarConfig(num_beams=360, max_range_m=12.0))
-    res = PanocSolver(cfg.solver, 60).solve(inst.problem(cfg), time_budget_s=10.0)
+    res = PenaltySolver(cfg.solver, 60).solve(inst.problem(cfg), time_budget_s=10.0)
     assert res.status is SolveStatus.CONVERGED, res
     assert res.max_violation_m < 5e-3

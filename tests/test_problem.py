@@ -42,7 +42,7 @@ def _numpy_objective(problem: Problem, u: np.ndarray, c: float, y=None, cloud=No
     cloud = problem.cloud_m if cloud is None else cloud
     pen = 0.0
     for j in range(FIRST_CONSTRAINED_STEP, n + 1):  # p_j is row j - 1
-        g = (problem.d2 - ((p[j - 1, :2] - cloud) ** 2).sum(axis=1)) / (2 * problem.distance_m)
+        g = (problem.distance_m**2 - ((p[j - 1, :2] - cloud) ** 2).sum(axis=1)) / (2 * problem.distance_m)
         yj = 0.0 if y is None else y[j]
         w = np.maximum(0.0, c * g + yj)
         pen += (w**2).sum() / (2 * c)

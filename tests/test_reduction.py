@@ -12,7 +12,7 @@ from pcmpc.config import CloudConfig, ControllerConfig, SolverConfig
 from pcmpc.problem import FIRST_CONSTRAINED_STEP, Problem
 from pcmpc.sim.instances import KINDS, make_instance
 from pcmpc.sim.lidar import LidarConfig
-from pcmpc.solver import PanocSolver, SolveStatus
+from pcmpc.solver import PenaltySolver, SolveStatus
 
 
 def _clustered_cloud(rng, n):
@@ -67,7 +67,7 @@ def test_reduced_solution_keeps_d_s_from_all_original_points(seed, spacing):
     cfg = ControllerConfig(cloud=CloudConfig(reduction_spacing_m=spacing), solver=SolverConfig(time_budget_s=5.0))
     rng = np.random.default_rng(seed)
     prob, cloud = _feasible_problem(rng, cfg)
-    res = PanocSolver(cfg.solver, cfg.horizon_steps).solve(prob)
+    res = PenaltySolver(cfg.solver, cfg.horizon_steps).solve(prob)
     assert res.status is SolveStatus.CONVERGED
     P, _ = prob.predict(res.inputs_mps)
     d = np.sqrt(((P[FIRST_CONSTRAINED_STEP:, None, :2] - cloud[None]) ** 2).sum(axis=2)).min()
@@ -97,7 +97,7 @@ def test_reduced_optimum_is_sandwiched_between_full_problems(kind):
     ]:
         cfg = base.replace(cloud=cloud_cfg, safety=type(base.safety)(distance_m=d_s))
         prob = inst.problem(cfg)
-        res = PanocSolver(cfg.solver, cfg.horizon_steps).solve(prob)
+        res = PenaltySolver(cfg.solver, cfg.horizon_steps).solve(prob)
         assert res.status is SolveStatus.CONVERGED
         costs[name] = res.cost
     assert costs["full"] <= costs["reduced"] * (1 + 1e-4)

@@ -20,7 +20,7 @@ pytest.importorskip("casadi")
 
 from pcmpc.config import CloudConfig, ControllerConfig, SolverConfig  # noqa: E402
 from pcmpc.sim.instances import make_instances  # noqa: E402
-from pcmpc.solver import PanocSolver, SolveStatus  # noqa: E402
+from pcmpc.solver import PenaltySolver, SolveStatus  # noqa: E402
 from pcmpc.solver.ipopt import IpoptSolver  # noqa: E402
 
 INSTANCES = make_instances(10, seed=100)
@@ -42,7 +42,7 @@ def ipopt_results():
 @pytest.mark.parametrize("method", ["penalty", "alm"])
 def test_against_ipopt(ipopt_results, method, inner, direction):
     cfg = ControllerConfig(solver=SolverConfig(method=method, inner=inner, direction=direction))
-    solver = PanocSolver(cfg.solver, cfg.horizon_steps)
+    solver = PenaltySolver(cfg.solver, cfg.horizon_steps)
     constrained = 0
     for inst, ref in zip(INSTANCES, ipopt_results):
         assert inst.cloud_m.shape == (360, 2)

@@ -12,7 +12,7 @@ from scipy.optimize import lsq_linear
 from pcmpc.config import ControllerConfig, SolverConfig
 from pcmpc.model import prediction_matrices
 from pcmpc.problem import Problem
-from pcmpc.solver import PanocSolver, SolveStatus
+from pcmpc.solver import PenaltySolver, SolveStatus
 
 
 def _sqrt_psd(q):
@@ -75,7 +75,7 @@ INNER = [("panoc", "lbfgs"), ("panoc", "newton"), ("projected_newton", "newton")
 def test_tight_tolerance_matches_bvls_solution(horizon, inner, direction):
     settings = SolverConfig(inner=inner, direction=direction, tolerance=1e-9, max_inner_iterations=5000)
     cfg = ControllerConfig(horizon_steps=horizon, solver=settings)
-    solver = PanocSolver(cfg.solver, horizon)
+    solver = PenaltySolver(cfg.solver, horizon)
     rng = np.random.default_rng(horizon)
     for v0, ref, uprev in _cases(rng, 8):
         prob = Problem.build(cfg, v0, ref, np.zeros((0, 2)), previous_input_mps=uprev)
@@ -92,7 +92,7 @@ def test_tight_tolerance_matches_bvls_solution(horizon, inner, direction):
 @pytest.mark.parametrize("inner, direction", INNER)
 def test_default_tolerance_cost_is_near_optimal(inner, direction):
     cfg = ControllerConfig(solver=SolverConfig(inner=inner, direction=direction))
-    solver = PanocSolver(cfg.solver, cfg.horizon_steps)
+    solver = PenaltySolver(cfg.solver, cfg.horizon_steps)
     rng = np.random.default_rng(11)
     for v0, ref, uprev in _cases(rng, 10):
         prob = Problem.build(cfg, v0, ref, np.zeros((0, 2)), previous_input_mps=uprev)

@@ -1,4 +1,5 @@
-"""pcmpc: point-cloud NMPC backup controller (PANOC inside a penalty method).
+"""pcmpc: point-cloud NMPC backup controller (a penalty method around projected Newton or
+the paper's PANOC, with Riccati Newton directions).
 
 Public API::
 
@@ -22,7 +23,7 @@ from .config import (
 )
 from .controller import BackupController, Command, CommandStatus, Waypoint
 from .problem import Problem
-from .solver import PanocSolver, SolveResult, SolveStatus
+from .solver import PanocSolver, PenaltySolver, SolveResult, Solver, SolveStatus
 
 __version__ = "0.1.0"
 
@@ -36,9 +37,11 @@ __all__ = [
     "ModelConfig",
     "OuterMethod",
     "PanocSolver",
+    "PenaltySolver",
     "Problem",
     "SafetyConfig",
     "SolveResult",
+    "Solver",
     "SolveStatus",
     "SolverConfig",
     "WeightsConfig",

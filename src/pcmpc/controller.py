@@ -26,7 +26,7 @@ from ._checks import finite_float, positive_float, real_array, vector
 from .cloud import LaserScan, as_cloud
 from .config import ControllerConfig, Fallback
 from .problem import Problem
-from .solver import PanocSolver, SolveResult, SolveStatus
+from .solver import PenaltySolver, SolveResult, SolveStatus, Solver
 
 __all__ = ["Waypoint", "Command", "CommandStatus", "BackupController"]
 
@@ -106,12 +106,28 @@ class BackupController:
     (3,)
     """
 
-    def __init__(self, config: ControllerConfig | None = None):
+    def __init__(self, config: ControllerConfig | None = None, solver: Solver | None = None):
+        """config: the controller's configuration (default: the paper's parameters).
+        solver: any object meeting the :class:`pcmpc.solver.Solver` protocol for
+        config.horizon_steps (e.g. ``IpoptSolver()``); default a PenaltySolver built from
+        config.solver."""
         self.config = ControllerConfig() if config is None else config
         if not isinstance(self.config, ControllerConfig):
             raise ValueError(f"config must be a ControllerConfig, got {type(config).__name__}")
-        self._solver = PanocSolver(self.config.solver, self.config.horizon_steps)
+        if solver is None:
+            solver = PenaltySolver(self.config.solver, self.config.horizon_steps)
+        elif not isinstance(solver, Solver):
+            raise ValueError(
+                f"solver must have a solve(problem, warm_start, time_budget_s) method (pcmpc.solver.Solver), "
+                f"got {type(solver).__name__}"
+            )
+        self._solver = solver
         self.reset()
+
+    @property
+    def solver(self) -> Solver:
+        """The solver this controller calls every step."""
+        return self._solver
 
     def reset(self) -> None:
         """Forget the warm start and the last applied input (e.g. after a pause)."""

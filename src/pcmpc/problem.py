@@ -41,11 +41,12 @@ import numpy as np
 
 from .cloud import reduce_cloud
 from .config import ControllerConfig
+from .kernel_data import NO_MULTIPLIERS, NeighbourLists, OcpData, Penalty, Rollout
 
 __all__ = [
     "Problem",
     "reach_radii",
-    "neighbour_lists",
+    "constraint_distance_m",
     "neighbour_list_at",
     "cost_grad_kernel",
     "rollout_kernel",
@@ -76,16 +77,20 @@ def rollout_kernel(u, v0, dyn, P, V):  # pragma: no cover - compiled
 
 
 @nb.njit(cache=True, nogil=True)
-def neighbour_list_at(j, px, py, cloud, counts, nb_idx, nb_meta, r_list2, margin2):  # pragma: no cover
-    """Length of step j's neighbour list (nb_idx[j, :length]) for p_j = (px, py), rebuilt
-    from cloud[:counts[j]] when p_j left the list's margin or the list is invalid (see
-    cost_grad_kernel)."""
+def neighbour_list_at(j, px, py, ocp, pen, lists):  # pragma: no cover
+    """Length of step j's neighbour list (lists.idx[j, :length]) for p_j = (px, py), rebuilt
+    from ocp.cloud[:ocp.counts[j]] when p_j left the list's margin or the list is invalid
+    (see cost_grad_kernel)."""
+    nb_idx = lists.idx
+    nb_meta = lists.meta
+    cloud = ocp.cloud
     cnt = int(nb_meta[j, 2])
     mx = px - nb_meta[j, 0]
     my = py - nb_meta[j, 1]
-    if cnt < 0 or mx * mx + my * my > margin2:
+    if cnt < 0 or mx * mx + my * my > pen.margin2:
+        r_list2 = pen.r_list2
         cnt = 0
-        for i in range(counts[j]):
+        for i in range(ocp.counts[j]):
             dx = px - cloud[i, 0]
             dy = py - cloud[i, 1]
             if dx * dx + dy * dy <= r_list2:
@@ -98,36 +103,41 @@ def neighbour_list_at(j, px, py, cloud, counts, nb_idx, nb_meta, r_list2, margin
 
 
 @nb.njit(cache=True, nogil=True)
-def cost_grad_kernel(
-    u, v0, xref, uref, uprev, qx, qu, qdu, dyn, cloud, counts, d2, gs,
-    c, y, use_y, nb_idx, nb_meta, r_list2, margin2, grad, P, V, LP, LV,
-):  # pragma: no cover
+def cost_grad_kernel(u, ocp, pen, lists, grad, ro, with_safety):  # pragma: no cover
     """Cost, penalty and gradient in one pass, allocation-free.
 
-    u (3N,), v0 (3,), xref (6,), uref (3,), uprev (3,); qx (6,6), qu (3,3), qdu (3,3);
-    dyn = [T_s, alpha, K_v]; cloud (M, 2) sorted by range; counts (N+1,) int64: step j
-    only looks at cloud[:counts[j]] (the points its reachable disc can come within d_s
-    of, see Problem.build); d2 = d_s^2; gs = 1 / (2 d_s), the constraint's scale;
-    c = penalty weight; y (N+1, M) multipliers (read only when use_y).
+    u (3N,); ocp: OcpData; pen: Penalty; lists: NeighbourLists; grad (3N,) output;
+    ro: Rollout work (P, V hold the rollout of u on return). with_safety: False gives
+    f(u) alone (the safety loop is skipped, the lists are not touched).
 
-    Neighbour lists (exact active-pair bookkeeping): nb_idx (N+1, >= M) int32 and
-    nb_meta (N+1, 3) = [anchor x, anchor y, count] hold, for each step j, the points
-    within sqrt(r_list2) of an anchor position. A list is rebuilt (from the prefix
-    cloud[:counts[j]]) when p_j has moved more than sqrt(margin2) from its anchor, or
-    when count < 0 (invalid). With r_list = r_active + margin, every point closer than
-    r_active to p_j is in the list, so no active pair is ever missed; r_active is d_s
-    for the penalty method and sqrt(d_s^2 + max(y) / (c gs)) with multipliers.
+    Neighbour lists (exact active-pair bookkeeping): for each step j, lists.idx[j] holds
+    the points within sqrt(pen.r_list2) of an anchor position lists.meta[j, :2]. A list
+    is rebuilt (from the prefix cloud[:counts[j]]) when p_j has moved more than
+    sqrt(pen.margin2) from its anchor, or when its count is < 0 (invalid). With
+    r_list = r_active + margin, every point closer than r_active to p_j is in the list,
+    so no active pair is ever missed; r_active is d for the penalty method and
+    sqrt(d^2 + max(y) / (c gs)) with multipliers (gs = 1 / (2 d), the constraint scale).
 
-    grad (3N,) output; P, V, LP, LV (N+1, 3) work.
     Returns (f, penalty_term, min_r2): the cost f(u), the penalty/ALM term, and the
     smallest squared horizontal distance over the listed pairs (exact whenever it is
     below r_active^2; inf if no pair is listed).
     """
     n = u.shape[0] // 3
+    dyn = ocp.dyn
+    xref = ocp.xref
+    uref = ocp.uref
+    uprev = ocp.uprev
+    qx = ocp.qx
+    qu = ocp.qu
+    qdu = ocp.qdu
+    P = ro.P
+    V = ro.V
+    LP = ro.LP
+    LV = ro.LV
     t = dyn[0]
     a = dyn[1]
     kv = dyn[2]
-    rollout_kernel(u, v0, dyn, P, V)
+    rollout_kernel(u, ocp.v0, dyn, P, V)
     f = 0.0
     for ax in range(3):
         LP[0, ax] = 0.0
@@ -149,34 +159,43 @@ def cost_grad_kernel(
             else:
                 LV[j, r - 3] = 2.0 * q
     # Safety penalty over every constrained step and every listed (= every active) point.
-    pen = 0.0
+    pen_term = 0.0
     min_r2 = np.inf
-    inv2c = 0.5 / c
-    cg = c * gs
-    for j in range(2, n + 1):
-        px = P[j, 0]
-        py = P[j, 1]
-        cnt = neighbour_list_at(j, px, py, cloud, counts, nb_idx, nb_meta, r_list2, margin2)
-        gx = 0.0
-        gy = 0.0
-        for k in range(cnt):
-            i = nb_idx[j, k]
-            dx = px - cloud[i, 0]
-            dy = py - cloud[i, 1]
-            r2 = dx * dx + dy * dy
-            if r2 < min_r2:
-                min_r2 = r2
-            if use_y:
-                w = cg * (d2 - r2) + y[j, i]
-            else:
-                w = cg * (d2 - r2)
-            if w > 0.0:
-                pen += w * w * inv2c
-                # d g / d p = -2 (p - o) gs
-                gx -= 2.0 * gs * w * dx
-                gy -= 2.0 * gs * w * dy
-        LP[j, 0] += gx
-        LP[j, 1] += gy
+    if with_safety:
+        cloud = ocp.cloud
+        nb_idx = lists.idx
+        y = pen.y
+        use_y = pen.use_y
+        d = ocp.distance_m
+        d2 = d * d
+        gs = 0.5 / d
+        c = pen.c
+        inv2c = 0.5 / c
+        cg = c * gs
+        for j in range(FIRST_CONSTRAINED_STEP, n + 1):
+            px = P[j, 0]
+            py = P[j, 1]
+            cnt = neighbour_list_at(j, px, py, ocp, pen, lists)
+            gx = 0.0
+            gy = 0.0
+            for k in range(cnt):
+                i = nb_idx[j, k]
+                dx = px - cloud[i, 0]
+                dy = py - cloud[i, 1]
+                r2 = dx * dx + dy * dy
+                if r2 < min_r2:
+                    min_r2 = r2
+                if use_y:
+                    w = cg * (d2 - r2) + y[j, i]
+                else:
+                    w = cg * (d2 - r2)
+                if w > 0.0:
+                    pen_term += w * w * inv2c
+                    # d g / d p = -2 (p - o) gs
+                    gx -= 2.0 * gs * w * dx
+                    gy -= 2.0 * gs * w * dy
+            LP[j, 0] += gx
+            LP[j, 1] += gy
     # Adjoint sweep: lambda_k = dl/dx_k + A^T lambda_{k+1}; dJ/du_k = B^T lambda_{k+1}.
     for k in range(n - 1, 0, -1):
         for ax in range(3):
@@ -209,7 +228,7 @@ def cost_grad_kernel(
             grad[b + r] += 2.0 * qa + 2.0 * qb
             if k > 0:
                 grad[b - 3 + r] -= 2.0 * qb
-    return f, pen, min_r2
+    return f, pen_term, min_r2
 
 
 @nb.njit(cache=True, nogil=True)
@@ -234,9 +253,15 @@ def step_min_r2_kernel(P, cloud, counts, first_step, out):  # pragma: no cover
 
 
 @nb.njit(cache=True, nogil=True)
-def alm_update_kernel(P, cloud, counts, d2, gs, c, y, first_step):  # pragma: no cover
-    """Multiplier update y_ji <- max(0, y_ji + c g_ji) for the ALM outer loop."""
-    for j in range(first_step, P.shape[0]):
+def alm_update_kernel(P, ocp, c, y):  # pragma: no cover
+    """Multiplier update y_ji <- max(0, y_ji + c g_ji) for the ALM outer loop, at the
+    positions P (N+1, 3) of the current iterate."""
+    cloud = ocp.cloud
+    counts = ocp.counts
+    d = ocp.distance_m
+    d2 = d * d
+    gs = 0.5 / d
+    for j in range(FIRST_CONSTRAINED_STEP, P.shape[0]):
         px = P[j, 0]
         py = P[j, 1]
         for i in range(counts[j]):
@@ -246,12 +271,10 @@ def alm_update_kernel(P, cloud, counts, d2, gs, c, y, first_step):  # pragma: no
             y[j, i] = w if w > 0.0 else 0.0
 
 
-def neighbour_lists(horizon_steps: int, capacity: int) -> tuple[np.ndarray, np.ndarray]:
-    """Fresh (invalid) neighbour-list storage for cost_grad_kernel: (N+1, capacity) int32
-    indices and (N+1, 3) [anchor x, anchor y, count = -1]."""
-    meta = np.zeros((horizon_steps + 1, 3))
-    meta[:, 2] = -1.0
-    return np.zeros((horizon_steps + 1, max(1, capacity)), dtype=np.int32), meta
+def constraint_distance_m(config: ControllerConfig) -> float:
+    """The distance d imposed against the reduced cloud (m): d_s plus the reduction spacing,
+    so that d_s holds against every original point (d_s alone without thinning)."""
+    return config.safety.distance_m + config.cloud.reduction_spacing_m
 
 
 def reach_radii(config: ControllerConfig, velocity_mps: np.ndarray) -> np.ndarray:
@@ -315,7 +338,7 @@ class Problem:
         v0 = f64(velocity_mps).reshape(3)
         cloud = f64(cloud_m).reshape(-1, 2) if np.size(cloud_m) else np.zeros((0, 2))
         spacing = config.cloud.reduction_spacing_m
-        distance = config.safety.distance_m + spacing
+        distance = constraint_distance_m(config)
         # A tiny relative margin absorbs rounding in |o| and in the bound itself.
         limit = (reach_radii(config, v0) + distance) * (1.0 + 1e-9) + 1e-12
         cloud, ranges = reduce_cloud(cloud, float(limit[-1]), spacing)
@@ -331,42 +354,42 @@ class Problem:
             distance_m=distance,
         )
 
-    # ---- static data in kernel form -------------------------------------------------
+    # ---- kernel form ----------------------------------------------------------------
     @property
     def horizon_steps(self) -> int:
         return self.config.horizon_steps
 
     @property
     def dyn(self) -> np.ndarray:
+        """[T_s (s), alpha = T_s / tau, K_v], the model as the kernels take it."""
         m = self.config.model
         return np.array([m.sample_time_s, m.sample_time_s / m.time_constant_s, m.velocity_gain])
 
-    @property
-    def d2(self) -> float:
-        """Squared constraint distance, m^2."""
-        return self.distance_m**2
+    def kernel_data(self, lower: np.ndarray | None = None, upper: np.ndarray | None = None) -> OcpData:
+        """This instance as the kernels take it (one OcpData bundle, see pcmpc.kernel_data).
 
-    @property
-    def gscale(self) -> float:
-        """1 / (2 d): g = gscale (d^2 - |p - o|^2) ~ d - |p - o| (metres) near the boundary."""
-        return 0.5 / self.distance_m
-
-    def kernel_args(self) -> tuple:
-        """(v0, xref, uref, uprev, qx, qu, qdu, dyn, cloud, counts, d2, gs) as the kernels take them."""
+        lower, upper: the input box per flat entry (3N,), m/s, if the caller caches them
+        (they depend on the configuration only); default: tiled from config.limits.
+        """
+        n = self.horizon_steps
+        if lower is None or upper is None:
+            lower = np.tile(self.config.limits.lower, n)
+            upper = np.tile(self.config.limits.upper, n)
         w = self.config.weights
-        return (
-            self.velocity_mps,
-            self.reference,
-            self.input_reference_mps,
-            self.previous_input_mps,
-            w.state_matrix,
-            w.input_matrix,
-            w.input_rate_matrix,
-            self.dyn,
-            self.cloud_m,
-            self.step_counts,
-            self.d2,
-            self.gscale,
+        return OcpData(
+            v0=self.velocity_mps,
+            xref=self.reference,
+            uref=self.input_reference_mps,
+            uprev=self.previous_input_mps,
+            qx=w.state_matrix,
+            qu=w.input_matrix,
+            qdu=w.input_rate_matrix,
+            dyn=self.dyn,
+            lo=lower,
+            hi=upper,
+            cloud=self.cloud_m,
+            counts=self.step_counts,
+            distance_m=float(self.distance_m),
         )
 
     # ---- evaluation helpers (allocate; for tests, reporting, reference solvers) ------
@@ -374,15 +397,15 @@ class Problem:
         n = self.horizon_steps
         u = np.ascontiguousarray(np.asarray(u, dtype=float).reshape(3 * n))
         grad = np.zeros(3 * n)
-        work = [np.zeros((n + 1, 3)) for _ in range(4)]
         use_y = multipliers is not None
-        y = multipliers if use_y else np.zeros((1, 1))
-        nb_idx, nb_meta = neighbour_lists(n, self.cloud_m.shape[0])
-        r_active2 = self.d2 + (float(y.max()) / (penalty * self.gscale) if use_y and y.size else 0.0)
-        f, pen, _ = cost_grad_kernel(
-            u, *self.kernel_args(), float(penalty), y, use_y, nb_idx, nb_meta, r_active2 * (1 + 1e-12) + 1e-12, 0.0, grad, *work
-        )
-        return f, pen, grad.reshape(n, 3)
+        y = np.ascontiguousarray(multipliers, dtype=float) if use_y else NO_MULTIPLIERS
+        d2 = self.distance_m**2
+        gs = 0.5 / self.distance_m
+        r_active2 = d2 + (float(y.max()) / (penalty * gs) if use_y and y.size else 0.0)
+        pen = Penalty(float(penalty), y, use_y, r_active2 * (1 + 1e-12) + 1e-12, 0.0)
+        lists = NeighbourLists.create(n, self.cloud_m.shape[0])
+        f, pen_term, _ = cost_grad_kernel(u, self.kernel_data(), pen, lists, grad, Rollout.create(n), True)
+        return f, pen_term, grad.reshape(n, 3)
 
     def cost(self, u: np.ndarray) -> float:
         """f(u): the paper's cost (3) without safety terms."""

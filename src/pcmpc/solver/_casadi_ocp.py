@@ -40,7 +40,7 @@ import numpy as np
 
 from ..config import ControllerConfig
 from ..model import prediction_matrices
-from ..problem import FIRST_CONSTRAINED_STEP, Problem
+from ..problem import FIRST_CONSTRAINED_STEP, Problem, constraint_distance_m
 
 __all__ = ["CasadiOcp", "build_ocp", "build_parametric_ocp", "parameter_value", "PAD_DISTANCE_M"]
 
@@ -145,9 +145,8 @@ def _param_layout(capacity: int) -> dict[str, slice]:
 def build_parametric_ocp(config: ControllerConfig, capacity: int, sym=ca.MX.sym) -> CasadiOcp:
     """The OCP for config's horizon, model, weights and box, and up to ``capacity``
     points, the instance data a parameter (``parameter_value``). The constraints are
-    ordered point-major: g[(j - 2) + (N - 1) i] belongs to step j and slot i. d2 is
-    config.safety.distance_m + config.cloud.reduction_spacing_m squared, as Problem.build
-    sets it; a solver should take problem.distance_m for the bounds."""
+    ordered point-major: g[(j - 2) + (N - 1) i] belongs to step j and slot i. d2 is the
+    square of problem.constraint_distance_m(config), as Problem.build sets it."""
     N = config.horizon_steps
     lay = _param_layout(capacity)
     p = sym("p", lay["all"].stop, 1)
@@ -160,7 +159,7 @@ def build_parametric_ocp(config: ControllerConfig, capacity: int, sym=ca.MX.sym)
     dy = ca.repmat(Pc[:, 1], 1, capacity) - ca.repmat(row("oy"), steps, 1)
     g = ca.vec(dx * dx + dy * dy)
     lo, hi = _box(config)
-    d = config.safety.distance_m + config.cloud.reduction_spacing_m
+    d = constraint_distance_m(config)
     return CasadiOcp(x=x, f=f, g=g, lower=lo, upper=hi, d2=d * d, param=p)
 
 

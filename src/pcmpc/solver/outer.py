@@ -24,81 +24,89 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
+import warnings
 
 import numba as nb
 import numpy as np
 
 from ..config import InnerDirection, InnerSolver, OuterMethod, SolverConfig
-from ..problem import (
-    FIRST_CONSTRAINED_STEP,
-    Problem,
-    alm_update_kernel,
-    cost_grad_kernel,
-    neighbour_lists,
-    rollout_kernel,
-    step_min_r2_kernel,
+from ..kernel_data import (
+    NO_MULTIPLIERS,
+    LbfgsWork,
+    NeighbourLists,
+    NewtonWork,
+    OcpData,
+    OuterSettings,
+    Penalty,
+    Rollout,
+    SolverWork,
 )
+from ..problem import FIRST_CONSTRAINED_STEP, Problem, alm_update_kernel, cost_grad_kernel, rollout_kernel, step_min_r2_kernel
 from .clock import HAVE_KERNEL_CLOCK, NEVER_NS, monotonic_ns
-from .newton import DIRECTION_GAUSS_NEWTON, DIRECTION_LBFGS, DIRECTION_NEWTON, NewtonWork
-from .panoc import STATS_SIZE, STATUS_CONVERGED, STATUS_DEADLINE, STATUS_NOT_FINITE, WORK_ROWS, panoc_kernel
+from .common import (
+    CODE_CONVERGED,
+    CODE_DEADLINE,
+    CODE_INFEASIBLE,
+    CODE_MAX_ITER,
+    CODE_NOT_FINITE,
+    INNER_PANOC,
+    INNER_PROJECTED_NEWTON,
+    STAT_NAMES,
+    STATS_SIZE,
+    STATUS,
+)
+from .directions import DIRECTION_GAUSS_NEWTON, DIRECTION_LBFGS, DIRECTION_NEWTON
+from .panoc import WORK_ROWS, panoc_kernel
 from .pnewton import pnewton_kernel
-from .result import SolveResult, SolveStatus
+from .result import SolveResult
 
-__all__ = ["PanocSolver"]
+__all__ = ["PenaltySolver", "PanocSolver"]
 
-# Outer status codes (kernel) -> SolveStatus
-_OUT_CONVERGED, _OUT_MAX_ITER, _OUT_NOT_FINITE, _OUT_DEADLINE, _OUT_INFEASIBLE = 0, 1, 2, 3, 4
-_STATUS = {
-    _OUT_CONVERGED: SolveStatus.CONVERGED,
-    _OUT_MAX_ITER: SolveStatus.MAX_ITERATIONS,
-    _OUT_NOT_FINITE: SolveStatus.NOT_FINITE,
-    _OUT_DEADLINE: SolveStatus.DEADLINE,
-    _OUT_INFEASIBLE: SolveStatus.INFEASIBLE,
-}
-INNER_PANOC, INNER_PROJECTED_NEWTON = 0, 1
 _INNER = {InnerSolver.PANOC: INNER_PANOC, InnerSolver.PROJECTED_NEWTON: INNER_PROJECTED_NEWTON}
 _DIRECTION = {
     InnerDirection.LBFGS: DIRECTION_LBFGS,
     InnerDirection.NEWTON: DIRECTION_NEWTON,
     InnerDirection.GAUSS_NEWTON: DIRECTION_GAUSS_NEWTON,
 }
-# Indices into the settings vector of outer_kernel.
-_TOL, _TOL0, _TOL_FACTOR, _CONS_TOL, _C0, _RHO, _CMAX, _DIST, _MARGIN = range(9)
 
 
 @nb.njit(cache=True, nogil=True)
-def _cost_and_violation(u, v0, xref, uref, uprev, qx, qu, qdu, dyn, cloud, counts, no_counts, d2, gs,
-                        nb_idx, nb_meta, no_y, grad, P, V, LP, LV, r2_steps, dist):  # pragma: no cover
-    """f(u) (no safety term: zero counts, so the lists stay empty) and the max violation of
-    ``dist`` over steps j >= 2 (m)."""
-    f, _, _ = cost_grad_kernel(u, v0, xref, uref, uprev, qx, qu, qdu, dyn, cloud, no_counts, d2, gs,
-                               1.0, no_y, False, nb_idx, nb_meta, 0.0, 0.0, grad, P, V, LP, LV)
-    if cloud.shape[0] == 0:
+def cost_and_violation(u, ocp, y, work):  # pragma: no cover
+    """f(u) (no safety term) and the max violation of ocp.distance_m over steps j >= 2 (m).
+    y: any (., .) float array (the Penalty placeholder; not read)."""
+    ro = work.rollout
+    f, _, _ = cost_grad_kernel(u, ocp, Penalty(1.0, y, False, 0.0, 0.0), work.lists, work.grad, ro, False)
+    if ocp.cloud.shape[0] == 0:
         return f, 0.0
-    r2 = step_min_r2_kernel(P, cloud, counts, FIRST_CONSTRAINED_STEP, r2_steps)
-    v = dist - np.sqrt(r2)
+    r2 = step_min_r2_kernel(ro.P, ocp.cloud, ocp.counts, FIRST_CONSTRAINED_STEP, work.r2_steps)
+    v = ocp.distance_m - np.sqrt(r2)
     return f, (v if v > 0.0 else 0.0)
 
 
 @nb.njit(cache=True, nogil=True)
-def outer_kernel(
-    u, lo, hi, v0, xref, uref, uprev, qx, qu, qdu, dyn, cloud, counts, no_counts, d2, gs,
-    y, use_alm, no_y, nb_idx, nb_meta, settings, max_inner, max_outer, deadline_ns,
-    W, S, Yb, rho_buf, alpha_buf, P, V, LP, LV, stats, r2_steps, grad, best_u,
-    direction, H2, gain, feed, Pm, pv, scratch, free, svec, inner_kind,
-):  # pragma: no cover - compiled
-    """Penalty / ALM loop around panoc_kernel; u (3N,) in place. Returns
-    (status code, inner iterations, inner solves, last residual, violation (m), final c)."""
+def outer_kernel(u, ocp, y, use_alm, settings, deadline_ns, work, stats):  # pragma: no cover - compiled
+    """Penalty / ALM loop around the inner solver; u (3N,) in place.
+
+    ocp: OcpData; y (N+1, M): ALM multipliers (updated in place when use_alm, else the
+    NO_MULTIPLIERS placeholder); settings: OuterSettings; deadline_ns: CLOCK_MONOTONIC
+    deadline; work: SolverWork; stats: solver.common counters. Returns (status code,
+    inner iterations, inner solves, last residual, violation (m), final c)."""
     n = u.shape[0]
-    tol = settings[_TOL]
-    cons_tol = settings[_CONS_TOL]
-    dist = settings[_DIST]
-    margin = settings[_MARGIN]
-    c = settings[_C0]
-    inner_tol = max(settings[_TOL0], tol)
+    best_u = work.best
+    tol = settings.tolerance
+    cons_tol = settings.constraint_tolerance_m
+    margin = settings.neighbor_margin_m
+    max_inner = settings.max_inner_iterations
+    max_outer = settings.max_outer_iterations
+    direction = settings.direction
+    d = ocp.distance_m
+    d2 = d * d
+    gs = 0.5 / d
+    c = settings.initial_penalty
+    inner_tol = max(settings.initial_tolerance, tol)
     total = 0
     outer = 0
-    status = _OUT_MAX_ITER
+    status = CODE_MAX_ITER
     residual = np.inf
     violation = np.inf
     prev = np.inf
@@ -106,8 +114,7 @@ def outer_kernel(
     # unsafe (e.g. an early long step jumped across a thin row of points).
     has_best = False
     best_f = np.inf
-    f0, viol0 = _cost_and_violation(u, v0, xref, uref, uprev, qx, qu, qdu, dyn, cloud, counts, no_counts, d2, gs,
-                                    nb_idx, nb_meta, no_y, grad, P, V, LP, LV, r2_steps, dist)
+    f0, viol0 = cost_and_violation(u, ocp, y, work)
     if viol0 <= cons_tol:
         for i in range(n):
             best_u[i] = u[i]
@@ -119,7 +126,7 @@ def outer_kernel(
     while True:
         outer += 1
         if outer > 1 and monotonic_ns() >= deadline_ns:
-            status = _OUT_DEADLINE
+            status = CODE_DEADLINE
             break
         r_active2 = d2
         if use_alm:
@@ -130,42 +137,35 @@ def outer_kernel(
                         ymax = y[j, i]
             r_active2 += ymax / (c * gs)
         r_list = np.sqrt(r_active2) * (1.0 + 1e-12) + margin
-        if inner_kind == INNER_PROJECTED_NEWTON:
-            it, residual, code = pnewton_kernel(
-                u, lo, hi, v0, xref, uref, uprev, qx, qu, qdu, dyn, cloud, counts, d2, gs, c, y, use_alm,
-                nb_idx, nb_meta, r_list * r_list, margin * margin, inner_tol, max_inner, deadline_ns,
-                W, P, V, LP, LV, stats, direction, H2, gain, feed, Pm, pv, scratch, free, svec,
-            )
+        pen = Penalty(c, y, use_alm, r_list * r_list, margin * margin)
+        if settings.inner == INNER_PROJECTED_NEWTON:
+            it, residual, code = pnewton_kernel(u, ocp, pen, work.lists, inner_tol, max_inner, deadline_ns, work, stats,
+                                                direction)
         else:
-            it, residual, code = panoc_kernel(
-                u, lo, hi, v0, xref, uref, uprev, qx, qu, qdu, dyn, cloud, counts, d2, gs, c, y, use_alm,
-                nb_idx, nb_meta, r_list * r_list, margin * margin, inner_tol, max_inner, deadline_ns,
-                W, S, Yb, rho_buf, alpha_buf, P, V, LP, LV, stats,
-                direction, H2, gain, feed, Pm, pv, scratch, free, svec,
-            )
+            it, residual, code = panoc_kernel(u, ocp, pen, work.lists, inner_tol, max_inner, deadline_ns, work, stats,
+                                              direction)
         total += it
         finite = True
         for i in range(n):
             if not np.isfinite(u[i]):
                 finite = False
                 break
-        if code == STATUS_NOT_FINITE or not finite:
-            status = _OUT_NOT_FINITE
+        if code == CODE_NOT_FINITE or not finite:
+            status = CODE_NOT_FINITE
             break
-        f_now, violation = _cost_and_violation(u, v0, xref, uref, uprev, qx, qu, qdu, dyn, cloud, counts, no_counts,
-                                               d2, gs, nb_idx, nb_meta, no_y, grad, P, V, LP, LV, r2_steps, dist)
+        f_now, violation = cost_and_violation(u, ocp, y, work)
         if violation <= cons_tol and f_now < best_f:
             for i in range(n):
                 best_u[i] = u[i]
             best_f = f_now
             has_best = True
-        if code == STATUS_DEADLINE:
-            status = _OUT_DEADLINE
+        if code == CODE_DEADLINE:
+            status = CODE_DEADLINE
             break
-        inner_ok = code == STATUS_CONVERGED
+        inner_ok = code == CODE_CONVERGED
         if violation <= cons_tol:
             if inner_ok and inner_tol <= tol:
-                status = _OUT_CONVERGED
+                status = CODE_CONVERGED
                 break
             # Feasible but solved loosely, or the inner cap was hit: continue at the same
             # penalty to the final tolerance while solves and time remain (these polishing
@@ -174,75 +174,78 @@ def outer_kernel(
                 inner_tol = tol
                 polishes += 1
                 continue
-            status = _OUT_MAX_ITER
+            status = CODE_MAX_ITER
             break
         stalled = stalled + 1 if violation > 0.9 * prev else 0
         if stalled >= 2:
             # A growing penalty no longer buys feasibility (the vehicle is already inside
             # d of a point): more outer iterations only cost time.
-            status = _OUT_INFEASIBLE
+            status = CODE_INFEASIBLE
             break
         if polishes + updates + 1 >= max_outer:
-            status = _OUT_MAX_ITER
+            status = CODE_MAX_ITER
             break
         if monotonic_ns() >= deadline_ns:
-            status = _OUT_DEADLINE
+            status = CODE_DEADLINE
             break
         if use_alm:
-            rollout_kernel(u, v0, dyn, P, V)
-            alm_update_kernel(P, cloud, counts, d2, gs, c, y, FIRST_CONSTRAINED_STEP)
+            ro = work.rollout
+            rollout_kernel(u, ocp.v0, ocp.dyn, ro.P, ro.V)
+            alm_update_kernel(ro.P, ocp, c, y)
             if violation > 0.5 * prev:
-                c = min(c * settings[_RHO], settings[_CMAX])
+                c = min(c * settings.penalty_update_factor, settings.max_penalty)
         else:
-            c = min(c * settings[_RHO], settings[_CMAX])
+            c = min(c * settings.penalty_update_factor, settings.max_penalty)
         prev = violation
         updates += 1
-        inner_tol = max(tol, inner_tol * settings[_TOL_FACTOR])
+        inner_tol = max(tol, inner_tol * settings.tolerance_update_factor)
     if violation > cons_tol and has_best:
         for i in range(n):
             u[i] = best_u[i]
-        _, violation = _cost_and_violation(u, v0, xref, uref, uprev, qx, qu, qdu, dyn, cloud, counts, no_counts,
-                                           d2, gs, nb_idx, nb_meta, no_y, grad, P, V, LP, LV, r2_steps, dist)
-        if status != _OUT_DEADLINE:
-            status = _OUT_MAX_ITER
+        _, violation = cost_and_violation(u, ocp, y, work)
+        if status != CODE_DEADLINE:
+            status = CODE_MAX_ITER
     return status, total, outer, residual, violation, c
 
 
-class PanocSolver:
-    """The OCP solver: projected Newton or PANOC (settings.inner) inside a penalty or
-    augmented-Lagrangian outer loop (settings.method). The name is historical: it ran PANOC
-    only; PANOC with L-BFGS, the paper's solver, is SolverConfig(inner="panoc",
-    direction="lbfgs").
+class PenaltySolver:
+    """The OCP solver: an inner solver (settings.inner: projected Newton, default, or PANOC,
+    the paper's) inside a penalty or augmented-Lagrangian outer loop (settings.method).
+    PANOC with L-BFGS, the paper's solver, is SolverConfig(inner="panoc", direction="lbfgs").
 
-    One instance owns the work arrays for a horizon of N steps and is reused across
-    control steps (allocation-free inner loop). Not thread-safe: one per controller.
+    Meets the :class:`pcmpc.solver.Solver` protocol. One instance owns the work arrays
+    for a horizon of N steps and is reused across control steps (allocation-free inner
+    loop). Not thread-safe: one per controller.
     """
 
     def __init__(self, settings: SolverConfig, horizon_steps: int):
-        self.settings = settings
+        if not isinstance(settings, SolverConfig):
+            raise ValueError(f"settings must be a SolverConfig, got {type(settings).__name__}")
         N = int(horizon_steps)
+        if N < 2:
+            raise ValueError(f"horizon_steps must be >= 2, got {horizon_steps!r}")
+        self.settings = settings
         n = 3 * N
         self._n = n
-        mem = max(1, settings.lbfgs_memory)
-        rows = mem if settings.lbfgs_memory > 0 else 0
-        self._W = np.zeros((WORK_ROWS, n))
-        self._S = np.zeros((mem, n))[:rows]
-        self._Y = np.zeros((mem, n))[:rows]
-        self._rho = np.zeros(mem)
-        self._alpha = np.zeros(mem)
-        self._P, self._V, self._LP, self._LV = (np.zeros((N + 1, 3)) for _ in range(4))
-        self._grad = np.zeros(n)
-        self._best = np.zeros(n)
-        self._r2_steps = np.zeros(N + 1 - FIRST_CONSTRAINED_STEP)
-        self._no_counts = np.zeros(N + 1, dtype=np.int64)
-        self._no_y = np.zeros((1, 1))
-        self._nb_idx, self._nb_meta = neighbour_lists(N, 1)
-        self._newton = NewtonWork(N)
+        self._work = SolverWork(
+            W=np.zeros((WORK_ROWS, n)),
+            grad=np.zeros(n),
+            best=np.zeros(n),
+            r2_steps=np.zeros(N + 1 - FIRST_CONSTRAINED_STEP),
+            rollout=Rollout.create(N),
+            lists=NeighbourLists.create(N, 1),
+            newton=NewtonWork.create(N),
+            lbfgs=LbfgsWork.create(settings.lbfgs_memory, n),
+        )
         self._box: tuple = (None, None, None)
-        #: cumulative PANOC counters: gamma halvings, tau = 0 steps, tau = 1 steps, rejected
-        #: L-BFGS pairs, exact-Hessian Newton directions, Gauss-Newton directions, evaluations
+        #: cumulative counters, indexed by the solver.common STAT_* constants (names:
+        #: stats_by_name())
         self.stats = np.zeros(STATS_SIZE, dtype=np.int64)
         self._warm_up()
+
+    def stats_by_name(self) -> dict[str, int]:
+        """The cumulative counters by name (solver.common.STAT_NAMES)."""
+        return {name: int(v) for name, v in zip(STAT_NAMES, self.stats)}
 
     def _warm_up(self) -> None:
         """Load (or compile) every kernel now, so the first control step meets its deadline."""
@@ -258,6 +261,25 @@ class PanocSolver:
         finally:
             self.settings = original
         self.stats[:] = 0
+
+    def _kernel_settings(self) -> OuterSettings:
+        st = self.settings
+        return OuterSettings(
+            tolerance=st.tolerance, initial_tolerance=st.initial_tolerance,
+            tolerance_update_factor=st.tolerance_update_factor, constraint_tolerance_m=st.constraint_tolerance_m,
+            initial_penalty=st.initial_penalty, penalty_update_factor=st.penalty_update_factor,
+            max_penalty=st.max_penalty, neighbor_margin_m=st.neighbor_margin_m,
+            max_inner_iterations=int(st.max_inner_iterations), max_outer_iterations=int(st.max_outer_iterations),
+            direction=_DIRECTION[st.direction], inner=_INNER[st.inner],
+        )
+
+    def _kernel_data(self, problem: Problem) -> OcpData:
+        limits = problem.config.limits
+        if self._box[0] != limits:
+            # Per flat entry (no modulo in the kernel); cached: the limits rarely change.
+            N = self._n // 3
+            self._box = (limits, np.tile(limits.lower, N), np.tile(limits.upper, N))
+        return problem.kernel_data(self._box[1], self._box[2])
 
     def solve(
         self,
@@ -278,44 +300,26 @@ class PanocSolver:
         N = n // 3
         if problem.horizon_steps != N:
             raise ValueError(f"problem horizon {problem.horizon_steps} != solver horizon {N}")
-        limits = problem.config.limits
-        if self._box[0] != limits:
-            # Per flat entry (no modulo in the kernel); cached: the limits rarely change.
-            self._box = (limits, np.tile(limits.lower, N), np.tile(limits.upper, N))
-        _, lo, hi = self._box
+        ocp = self._kernel_data(problem)
         u = np.zeros(n) if warm_start is None else np.array(warm_start, dtype=float).reshape(n)
         if not np.all(np.isfinite(u)):
             u[:] = 0.0
-        np.clip(u, lo, hi, out=u)
-        cloud = problem.cloud_m
-        use_alm = st.method is OuterMethod.ALM and cloud.shape[0] > 0
-        y = np.zeros((N + 1, cloud.shape[0])) if use_alm else self._no_y
-        if cloud.shape[0] > self._nb_idx.shape[1]:
-            self._nb_idx, self._nb_meta = neighbour_lists(N, cloud.shape[0])
-        settings = np.array([
-            st.tolerance, st.initial_tolerance, st.tolerance_update_factor, st.constraint_tolerance_m,
-            st.initial_penalty, st.penalty_update_factor, st.max_penalty, problem.distance_m, st.neighbor_margin_m,
-        ])
-        (v0, xref, uref, uprev, qx, qu, qdu, dyn, cloud, counts, d2, gs) = problem.kernel_args()
+        np.clip(u, ocp.lo, ocp.hi, out=u)
+        m = problem.cloud_m.shape[0]
+        use_alm = st.method is OuterMethod.ALM and m > 0
+        y = np.zeros((N + 1, m)) if use_alm else NO_MULTIPLIERS
+        if m > self._work.lists.idx.shape[1]:
+            self._work = self._work._replace(lists=NeighbourLists.create(N, m))
         code, inner, outer, residual, violation, c = outer_kernel(
-            u, lo, hi, v0, xref, uref, uprev, qx, qu, qdu, dyn, cloud, counts, self._no_counts, d2, gs,
-            y, use_alm, self._no_y, self._nb_idx, self._nb_meta, settings, st.max_inner_iterations,
-            st.max_outer_iterations, deadline_ns,
-            self._W, self._S, self._Y, self._rho, self._alpha, self._P, self._V, self._LP, self._LV,
-            self.stats, self._r2_steps, self._grad, self._best,
-            _DIRECTION[st.direction], *self._newton.arrays(), _INNER[st.inner],
+            u, ocp, y, use_alm, self._kernel_settings(), deadline_ns, self._work, self.stats,
         )
         if np.all(np.isfinite(u)):
-            f, _ = _cost_and_violation(
-                u, v0, xref, uref, uprev, qx, qu, qdu, dyn, cloud, counts, self._no_counts, d2, gs,
-                self._nb_idx, self._nb_meta, self._no_y, self._grad, self._P, self._V, self._LP, self._LV,
-                self._r2_steps, problem.distance_m,
-            )
+            f, _ = cost_and_violation(u, ocp, y, self._work)
         else:
             f = math.nan
         return SolveResult(
             inputs_mps=u.reshape(N, 3).copy(),
-            status=_STATUS[int(code)],
+            status=STATUS[int(code)],
             inner_iterations=int(inner),
             outer_iterations=int(outer),
             solve_time_s=time.perf_counter() - t0,
@@ -324,3 +328,13 @@ class PanocSolver:
             fixed_point_residual=float(residual),
             penalty=float(c),
         )
+
+
+class PanocSolver(PenaltySolver):
+    """Deprecated alias of :class:`PenaltySolver` (the old name; it runs projected Newton by
+    default). Kept for one release."""
+
+    def __init__(self, settings: SolverConfig, horizon_steps: int):
+        warnings.warn("PanocSolver is deprecated; use PenaltySolver (same arguments)", DeprecationWarning,
+                      stacklevel=2)
+        super().__init__(settings, horizon_steps)

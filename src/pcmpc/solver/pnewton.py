@@ -1,7 +1,7 @@
 """Projected Newton (Bertsekas 1982) for the penalised problem over the input box, compiled.
 
 An alternative inner solver to PANOC for the same subproblem, min psi(u) over the box,
-with the same structured second-order information (solver.newton) but globalised on psi
+with the same structured second-order information (solver.directions) but globalised on psi
 itself rather than on PANOC's forward-backward envelope:
 
   * eps-active set A = {i : u_i within eps of a bound and grad_i pushing outward or zero},
@@ -33,8 +33,18 @@ import numpy as np
 
 from ..problem import cost_grad_kernel
 from .clock import monotonic_ns
-from .newton import ENTRY_DEPTH_M, newton_direction_kernel, step_cap_kernel
-from .panoc import STATUS_CONVERGED, STATUS_DEADLINE, STATUS_MAX_ITER, STATUS_NOT_FINITE, fd_lipschitz
+from .common import (
+    CODE_CONVERGED,
+    CODE_DEADLINE,
+    CODE_MAX_ITER,
+    CODE_NOT_FINITE,
+    STAT_CURVATURE_DIRECTIONS,
+    STAT_EVALUATIONS,
+    STAT_FALLBACK_STEPS,
+    STAT_FULL_STEPS,
+    fd_lipschitz,
+)
+from .directions import ENTRY_DEPTH_M, newton_direction_kernel, step_cap_kernel
 
 __all__ = ["pnewton_kernel", "EPS_ACTIVE"]
 
@@ -59,23 +69,25 @@ def _pg_norm(x, g, lo, hi):  # pragma: no cover - compiled
 
 
 @nb.njit(cache=True, nogil=True)
-def pnewton_kernel(
-    u, lo, hi, v0, xref, uref, uprev, qx, qu, qdu, dyn, cloud, counts, d2, gs, c, y, use_y,
-    nb_idx, nb_meta, r_list2, margin2, tol, max_iter, deadline_ns, W, P, V, LP, LV, stats,
-    direction, H2, gain, feed, Pm, pv, scratch, free, svec,
-):  # pragma: no cover - compiled
-    """Projected Newton from u (3N,), in place (u stays in the box). Same arguments as
-    panoc_kernel where they coincide; W (>= 7, 3N) work; stats as in panoc_kernel
-    ([.., tau = 0 (gradient fallback) steps, full steps, .., curvature directions,
-    Gauss-Newton directions, evaluations]). Returns (iterations, projected-gradient
-    norm, status code)."""
+def pnewton_kernel(u, ocp, pen, lists, tol, max_iter, deadline_ns, work, stats, direction):  # pragma: no cover
+    """Projected Newton from u (3N,), in place (u stays in the box ocp.lo, ocp.hi). Same
+    arguments as panoc_kernel (work.W needs >= 7 rows); stats counts fallback steps,
+    full steps, curvature / Gauss-Newton directions and evaluations (solver.common).
+    Returns (iterations, projected-gradient norm, status code)."""
     n = u.shape[0]
+    lo = ocp.lo
+    hi = ocp.hi
+    W = work.W
+    ro = work.rollout
+    nw = work.newton
+    free = nw.free
+    nb_meta = lists.meta
     grad = W[0]
     unew = W[1]
     gnew = W[2]
     d = W[3]
     zeros = W[4]
-    work = W[5]
+    scratch = W[5]
     bound = W[6]  # for active components: the bound they go to
     for j in range(nb_meta.shape[0]):
         nb_meta[j, 2] = -1.0
@@ -83,24 +95,23 @@ def pnewton_kernel(
         zeros[i] = 0.0
         v = u[i]
         u[i] = lo[i] if v < lo[i] else (hi[i] if v > hi[i] else v)
-    stats[6] += 1
-    f, pen, _ = cost_grad_kernel(u, v0, xref, uref, uprev, qx, qu, qdu, dyn, cloud, counts, d2, gs, c, y, use_y,
-                                 nb_idx, nb_meta, r_list2, margin2, grad, P, V, LP, LV)
-    psi = f + pen
+    stats[STAT_EVALUATIONS] += 1
+    f, pt, _ = cost_grad_kernel(u, ocp, pen, lists, grad, ro, True)
+    psi = f + pt
     if not np.isfinite(psi):
-        return 0, np.inf, STATUS_NOT_FINITE
+        return 0, np.inf, CODE_NOT_FINITE
     lip = 0.0  # Lipschitz estimate for the gradient fallback, computed when first needed
     it = 0
-    status = STATUS_MAX_ITER
+    status = CODE_MAX_ITER
     res = _pg_norm(u, grad, lo, hi)
     while True:
         if res <= tol:
-            status = STATUS_CONVERGED
+            status = CODE_CONVERGED
             break
         if it >= max_iter:
             break
         if monotonic_ns() >= deadline_ns:
-            status = STATUS_DEADLINE
+            status = CODE_DEADLINE
             break
         eps = min(EPS_ACTIVE, res)
         # Active set: free[i] = 0 -> the component goes to its bound.
@@ -116,26 +127,19 @@ def pnewton_kernel(
             else:
                 free[i] = 1.0
         # Newton on F with d_A = 0 (block-diagonal: a descent direction), A to the bounds.
-        kind = newton_direction_kernel(
-            u, grad, zeros, lo, hi, 0.0, direction, v0, qx, qu, qdu, dyn, cloud, counts, d2, gs, c, y, use_y,
-            nb_idx, nb_meta, r_list2, margin2, P, V, H2, gain, feed, Pm, pv, scratch, free, svec, work, d,
-            True,
-        )
+        kind = newton_direction_kernel(u, grad, zeros, 0.0, direction, ocp, pen, lists, ro, nw, scratch, d, True)
         accepted = False
         for attempt in range(2):
             if attempt == 0:
                 if kind == 0:
                     continue
-                stats[3 + kind] += 1
-                tau = step_cap_kernel(d, dyn, cloud, counts, d2, gs, c, y, use_y, nb_idx, nb_meta,
-                                      np.sqrt(margin2), ENTRY_DEPTH_M, P, LP, LV)
+                stats[STAT_CURVATURE_DIRECTIONS - 1 + kind] += 1
+                tau = step_cap_kernel(d, ocp, pen, lists, np.sqrt(pen.margin2), ENTRY_DEPTH_M, ro)
             else:
                 # Gradient fallback: d = -grad / L on the free set.
-                stats[1] += 1
+                stats[STAT_FALLBACK_STEPS] += 1
                 if lip == 0.0:
-                    lip = max(fd_lipschitz(u, grad, v0, xref, uref, uprev, qx, qu, qdu, dyn, cloud, counts, d2, gs,
-                                           c, y, use_y, nb_idx, nb_meta, r_list2, margin2, unew, gnew, P, V, LP, LV,
-                                           stats), 1e-8)
+                    lip = max(fd_lipschitz(u, grad, ocp, pen, lists, unew, gnew, ro, stats), 1e-8)
                 for i in range(n):
                     d[i] = -grad[i] / lip if free[i] > 0.0 else 0.0
                 tau = 1.0
@@ -160,21 +164,20 @@ def pnewton_kernel(
                         move_a += grad[i] * (unew[i] - u[i])
                 # Bertsekas' Armijo rule on the arc (both terms <= 0).
                 target = _SIGMA * (tau * gd_free + move_a)
-                stats[6] += 1
-                fn, pn, _ = cost_grad_kernel(unew, v0, xref, uref, uprev, qx, qu, qdu, dyn, cloud, counts, d2, gs, c,
-                                             y, use_y, nb_idx, nb_meta, r_list2, margin2, gnew, P, V, LP, LV)
+                stats[STAT_EVALUATIONS] += 1
+                fn, pn, _ = cost_grad_kernel(unew, ocp, pen, lists, gnew, ro, True)
                 psinew = fn + pn
                 if np.isfinite(psinew) and psinew <= psi + target:
                     accepted = True
                     if ls == 0 and tau == 1.0:
-                        stats[2] += 1
+                        stats[STAT_FULL_STEPS] += 1
                     break
                 tau *= 0.5
             if accepted:
                 break
         if not accepted:
             # No decrease found even along the gradient: u is stationary to rounding.
-            status = STATUS_CONVERGED if res <= 10.0 * tol else STATUS_MAX_ITER
+            status = CODE_CONVERGED if res <= 10.0 * tol else CODE_MAX_ITER
             break
         for i in range(n):
             u[i] = unew[i]

@@ -18,7 +18,6 @@ class SolveStatus(str, enum.Enum):
     DEADLINE = "deadline"  # the time budget ran out
     NOT_FINITE = "not_finite"  # the iterate or the cost became NaN / inf
     INFEASIBLE = "infeasible"  # the violation stopped shrinking as the penalty grew: no input keeps d_s
-    SKIPPED = "skipped"  # no solve was run (e.g. the fallback was commanded directly)
 
     @property
     def ok(self) -> bool:
@@ -30,7 +29,7 @@ class SolveResult:
     """Result of one solve.
 
     inputs_mps: the input sequence u_0..u_{N-1}, shape (N, 3), m/s, inside the input box.
-    status: SolveStatus. inner_iterations: PANOC iterations summed over outer iterations.
+    status: SolveStatus. inner_iterations: inner-solver iterations summed over outer iterations.
     outer_iterations: inner solves run (penalty / ALM updates + 1, plus a final polish
     at the target tolerance when the looser early solves were already feasible). solve_time_s: wall clock, s.
     cost: f(u), the cost without safety terms. max_violation_m: max(0, d_s - distance)

@@ -1,0 +1,210 @@
+"""The named bundles the compiled kernels take, instead of dozens of positional arrays.
+
+Each bundle is a ``typing.NamedTuple`` of arrays and scalars: numba passes it into a
+kernel as one argument (a struct), fields are read by name (``ocp.cloud``), and kernels
+that take bundles stay cacheable on disk. Every physical quantity enters in one form:
+the constraint distance is ``OcpData.distance_m`` (d, metres); the kernels derive
+d^2 and the constraint scale 1 / (2 d) from it where they use them.
+
+Bundles (shapes with N = horizon steps, M = cloud points):
+
+* :class:`OcpData` — one problem instance, read only (built by ``Problem.kernel_data``).
+* :class:`Penalty` — the penalty / multiplier state of one inner solve (rebuilt by the
+  outer loop whenever c or y changes) and the neighbour-list radii that follow from it.
+* :class:`NeighbourLists` — per-step lists of the points near each predicted position
+  (exact active-pair bookkeeping, see ``problem.cost_grad_kernel``).
+* :class:`Rollout` — the rollout and adjoint work arrays.
+* :class:`NewtonWork`, :class:`LbfgsWork` — the direction methods' work arrays.
+* :class:`SolverWork` — everything a solve writes, allocated once per solver.
+* :class:`OuterSettings` — the solver settings in kernel form.
+
+Mutable state lives in arrays (the tuples themselves are immutable); the solver's
+counters are an int64 array indexed by the named constants of ``solver.common``.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+__all__ = [
+    "OcpData",
+    "Penalty",
+    "NeighbourLists",
+    "Rollout",
+    "NewtonWork",
+    "LbfgsWork",
+    "SolverWork",
+    "OuterSettings",
+    "AUGMENTED_STATE_SIZE",
+    "NO_MULTIPLIERS",
+]
+
+#: size of the Riccati recursion's augmented state (dp, dv, du_prev)
+AUGMENTED_STATE_SIZE = 9
+
+
+class OcpData(NamedTuple):
+    """One OCP instance in kernel form (local frame; see ``problem.Problem``).
+
+    v0 (3,) m/s: current velocity. xref (6,): [p_ref (m), v_ref (m/s)]. uref (3,),
+    uprev (3,) m/s: input reference and last applied input. qx (6, 6), qu (3, 3),
+    qdu (3, 3): cost weights (f = sum e^T Q e). dyn (3,): [T_s (s), alpha = T_s / tau,
+    K_v]. lo, hi (3N,) m/s: the input box per flat entry. cloud (M, 2) m: points sorted
+    by range. counts (N+1,) int64: step j only looks at cloud[:counts[j]].
+    distance_m: the constraint distance d (m), d_s plus the reduction spacing.
+    """
+
+    v0: np.ndarray
+    xref: np.ndarray
+    uref: np.ndarray
+    uprev: np.ndarray
+    qx: np.ndarray
+    qu: np.ndarray
+    qdu: np.ndarray
+    dyn: np.ndarray
+    lo: np.ndarray
+    hi: np.ndarray
+    cloud: np.ndarray
+    counts: np.ndarray
+    distance_m: float
+
+
+class Penalty(NamedTuple):
+    """Penalty / augmented-Lagrangian state of one inner solve.
+
+    c: penalty weight (1/m^2 scale: the term is (1 / 2c) max(0, c g + y)^2 with g in m).
+    y (N+1, M): multipliers, read only when use_y (else a (1, 1) placeholder).
+    r_list2 (m^2): squared radius of the neighbour lists; margin2 (m^2): squared distance
+    an anchor may move before its list is rebuilt (0: rebuild at every evaluation).
+    """
+
+    c: float
+    y: np.ndarray
+    use_y: bool
+    r_list2: float
+    margin2: float
+
+
+#: the (1, 1) placeholder for ``Penalty.y`` when no multipliers are used
+NO_MULTIPLIERS = np.zeros((1, 1))
+
+
+class NeighbourLists(NamedTuple):
+    """idx (N+1, capacity) int32: per step, indices into the cloud; meta (N+1, 3):
+    [anchor x, anchor y, count] (count < 0: invalid, rebuilt at the next use)."""
+
+    idx: np.ndarray
+    meta: np.ndarray
+
+    @classmethod
+    def create(cls, horizon_steps: int, capacity: int) -> "NeighbourLists":
+        """Fresh, invalid lists for up to ``capacity`` points per step."""
+        meta = np.zeros((horizon_steps + 1, 3))
+        meta[:, 2] = -1.0
+        return cls(np.zeros((horizon_steps + 1, max(1, capacity)), dtype=np.int32), meta)
+
+
+class Rollout(NamedTuple):
+    """P, V (N+1, 3): predicted positions (m) and velocities (m/s); LP, LV (N+1, 3): the
+    adjoint (co-states) of the gradient sweep, also used as scratch by the step cap."""
+
+    P: np.ndarray
+    V: np.ndarray
+    LP: np.ndarray
+    LV: np.ndarray
+
+    @classmethod
+    def create(cls, horizon_steps: int) -> "Rollout":
+        return cls(*(np.zeros((horizon_steps + 1, 3)) for _ in range(4)))
+
+
+class NewtonWork(NamedTuple):
+    """Work arrays of the structured Newton directions (solver.directions.newton).
+
+    H2 (N+1, 2, 2, 2): per step, [Gauss-Newton, curvature] 2 x 2 position Hessians of the
+    safety term; gain (N, 3, 9) and feed (N, 3): the Riccati feedback; Pm (2, 9, 9) and
+    pv (2, 9): value-function matrix and vector (double buffer); scratch (3, 9, 9);
+    free (3N,) 1.0 where the input component is free; s (10,): s[:9] the forward-pass
+    state, s[9] the curvature weight theta of the last direction (next start: twice it).
+    """
+
+    H2: np.ndarray
+    gain: np.ndarray
+    feed: np.ndarray
+    Pm: np.ndarray
+    pv: np.ndarray
+    scratch: np.ndarray
+    free: np.ndarray
+    s: np.ndarray
+
+    @classmethod
+    def create(cls, horizon_steps: int) -> "NewtonWork":
+        n = int(horizon_steps)
+        ns = AUGMENTED_STATE_SIZE
+        s = np.zeros(ns + 1)
+        s[ns] = 1.0
+        return cls(
+            H2=np.zeros((n + 1, 2, 2, 2)),
+            gain=np.zeros((n, 3, ns)),
+            feed=np.zeros((n, 3)),
+            Pm=np.zeros((2, ns, ns)),
+            pv=np.zeros((2, ns)),
+            scratch=np.zeros((3, ns, ns)),
+            free=np.zeros(3 * n),
+            s=s,
+        )
+
+
+class LbfgsWork(NamedTuple):
+    """L-BFGS memory: S, Y (memory, 3N) the pairs (memory 0: (0, 3N)); rho, alpha (>= 1,)."""
+
+    S: np.ndarray
+    Y: np.ndarray
+    rho: np.ndarray
+    alpha: np.ndarray
+
+    @classmethod
+    def create(cls, memory: int, n: int) -> "LbfgsWork":
+        mem = max(1, int(memory))
+        rows = mem if memory > 0 else 0
+        return cls(np.zeros((mem, n))[:rows], np.zeros((mem, n))[:rows], np.zeros(mem), np.zeros(mem))
+
+
+class SolverWork(NamedTuple):
+    """Everything one solve writes (allocated once per solver, reused every step).
+
+    W (rows, 3N): the inner solver's vectors (rows = solver.panoc.WORK_ROWS); grad,
+    best (3N,): gradient and the best safe iterate of the outer loop; r2_steps (N - 1,):
+    per-step squared distances of the violation check. The rest: see their classes.
+    """
+
+    W: np.ndarray
+    grad: np.ndarray
+    best: np.ndarray
+    r2_steps: np.ndarray
+    rollout: Rollout
+    lists: NeighbourLists
+    newton: NewtonWork
+    lbfgs: LbfgsWork
+
+
+class OuterSettings(NamedTuple):
+    """SolverConfig in kernel form (see config.SolverConfig for meaning and units).
+
+    direction: solver.directions code; inner: solver.common INNER_* code.
+    """
+
+    tolerance: float
+    initial_tolerance: float
+    tolerance_update_factor: float
+    constraint_tolerance_m: float
+    initial_penalty: float
+    penalty_update_factor: float
+    max_penalty: float
+    neighbor_margin_m: float
+    max_inner_iterations: int
+    max_outer_iterations: int
+    direction: int
+    inner: int
