@@ -116,11 +116,17 @@ def baseline_factory(rev: str, settings: SolverConfig):
             self.cfg = OldConfig.from_dict(d)
             self.solver = cls(self.cfg.solver, self.cfg.horizon_steps)
 
+            self._last = (None, None)
+
         def solve(self, problem, warm_start=None, time_budget_s=None):
-            p = OldProblem.build(self.cfg, problem.velocity_mps, problem.reference, problem.cloud_m,
-                                 previous_input_mps=problem.previous_input_mps,
-                                 input_reference_mps=problem.input_reference_mps)
-            return self.solver.solve(p, warm_start, time_budget_s)
+            # The old Problem is built once per instance, outside the solve (as for the
+            # current solver, whose Problem the caller builds): only solve time is compared.
+            if self._last[0] is not problem:
+                self._last = (problem, OldProblem.build(
+                    self.cfg, problem.velocity_mps, problem.reference, problem.cloud_m,
+                    previous_input_mps=problem.previous_input_mps,
+                    input_reference_mps=problem.input_reference_mps))
+            return self.solver.solve(self._last[1], warm_start, time_budget_s)
 
     del old
     return _Baseline

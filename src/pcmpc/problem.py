@@ -77,20 +77,17 @@ def rollout_kernel(u, v0, dyn, P, V):  # pragma: no cover - compiled
 
 
 @nb.njit(cache=True, nogil=True)
-def neighbour_list_at(j, px, py, ocp, pen, lists):  # pragma: no cover
-    """Length of step j's neighbour list (lists.idx[j, :length]) for p_j = (px, py), rebuilt
-    from ocp.cloud[:ocp.counts[j]] when p_j left the list's margin or the list is invalid
-    (see cost_grad_kernel)."""
-    nb_idx = lists.idx
-    nb_meta = lists.meta
-    cloud = ocp.cloud
+def neighbour_list_at(j, px, py, cloud, counts, nb_idx, nb_meta, r_list2, margin2):  # pragma: no cover
+    """Length of step j's neighbour list (nb_idx[j, :length]) for p_j = (px, py), rebuilt
+    from cloud[:counts[j]] when p_j left the list's margin or the list is invalid (see
+    cost_grad_kernel). Takes the arrays, not the bundles: it runs once per step and
+    evaluation, where unpacking bundles would cost more than the list check itself."""
     cnt = int(nb_meta[j, 2])
     mx = px - nb_meta[j, 0]
     my = py - nb_meta[j, 1]
-    if cnt < 0 or mx * mx + my * my > pen.margin2:
-        r_list2 = pen.r_list2
+    if cnt < 0 or mx * mx + my * my > margin2:
         cnt = 0
-        for i in range(ocp.counts[j]):
+        for i in range(counts[j]):
             dx = px - cloud[i, 0]
             dy = py - cloud[i, 1]
             if dx * dx + dy * dy <= r_list2:
@@ -163,7 +160,11 @@ def cost_grad_kernel(u, ocp, pen, lists, grad, ro, with_safety):  # pragma: no c
     min_r2 = np.inf
     if with_safety:
         cloud = ocp.cloud
+        counts = ocp.counts
         nb_idx = lists.idx
+        nb_meta = lists.meta
+        r_list2 = pen.r_list2
+        margin2 = pen.margin2
         y = pen.y
         use_y = pen.use_y
         d = ocp.distance_m
@@ -175,7 +176,7 @@ def cost_grad_kernel(u, ocp, pen, lists, grad, ro, with_safety):  # pragma: no c
         for j in range(FIRST_CONSTRAINED_STEP, n + 1):
             px = P[j, 0]
             py = P[j, 1]
-            cnt = neighbour_list_at(j, px, py, ocp, pen, lists)
+            cnt = neighbour_list_at(j, px, py, cloud, counts, nb_idx, nb_meta, r_list2, margin2)
             gx = 0.0
             gy = 0.0
             for k in range(cnt):

@@ -22,7 +22,6 @@ owns the work arrays and turns the result into a SolveResult.
 from __future__ import annotations
 
 import dataclasses
-import math
 import time
 import warnings
 
@@ -90,7 +89,8 @@ def outer_kernel(u, ocp, y, use_alm, settings, deadline_ns, work, stats):  # pra
     ocp: OcpData; y (N+1, M): ALM multipliers (updated in place when use_alm, else the
     NO_MULTIPLIERS placeholder); settings: OuterSettings; deadline_ns: CLOCK_MONOTONIC
     deadline; work: SolverWork; stats: solver.common counters. Returns (status code,
-    inner iterations, inner solves, last residual, violation (m), final c)."""
+    inner iterations, inner solves, last residual, violation (m), final c, f(u) or NaN
+    when u is not finite)."""
     n = u.shape[0]
     best_u = work.best
     tol = settings.tolerance
@@ -205,7 +205,17 @@ def outer_kernel(u, ocp, y, use_alm, settings, deadline_ns, work, stats):  # pra
         _, violation = cost_and_violation(u, ocp, y, work)
         if status != CODE_DEADLINE:
             status = CODE_MAX_ITER
-    return status, total, outer, residual, violation, c
+    # The cost of what is returned, here rather than in a second call from Python (a call
+    # from the interpreter unboxes every bundle again: ~10 us).
+    f_out = np.nan
+    finite = True
+    for i in range(n):
+        if not np.isfinite(u[i]):
+            finite = False
+            break
+    if finite:
+        f_out, _ = cost_and_violation(u, ocp, y, work)
+    return status, total, outer, residual, violation, c, f_out
 
 
 class PenaltySolver:
@@ -238,6 +248,8 @@ class PenaltySolver:
             lbfgs=LbfgsWork.create(settings.lbfgs_memory, n),
         )
         self._box: tuple = (None, None, None)
+        self._settings_key: SolverConfig | None = None
+        self._settings_kernel: OuterSettings | None = None
         #: cumulative counters, indexed by the solver.common STAT_* constants (names:
         #: stats_by_name())
         self.stats = np.zeros(STATS_SIZE, dtype=np.int64)
@@ -261,6 +273,13 @@ class PenaltySolver:
         finally:
             self.settings = original
         self.stats[:] = 0
+
+    def _settings_cache(self) -> OuterSettings:
+        """OuterSettings for the current settings (rebuilt only when they change)."""
+        if self._settings_key is not self.settings:
+            self._settings_key = self.settings
+            self._settings_kernel = self._kernel_settings()
+        return self._settings_kernel
 
     def _kernel_settings(self) -> OuterSettings:
         st = self.settings
@@ -310,13 +329,9 @@ class PenaltySolver:
         y = np.zeros((N + 1, m)) if use_alm else NO_MULTIPLIERS
         if m > self._work.lists.idx.shape[1]:
             self._work = self._work._replace(lists=NeighbourLists.create(N, m))
-        code, inner, outer, residual, violation, c = outer_kernel(
-            u, ocp, y, use_alm, self._kernel_settings(), deadline_ns, self._work, self.stats,
+        code, inner, outer, residual, violation, c, f = outer_kernel(
+            u, ocp, y, use_alm, self._settings_cache(), deadline_ns, self._work, self.stats,
         )
-        if np.all(np.isfinite(u)):
-            f, _ = cost_and_violation(u, ocp, y, self._work)
-        else:
-            f = math.nan
         return SolveResult(
             inputs_mps=u.reshape(N, 3).copy(),
             status=STATUS[int(code)],

@@ -70,7 +70,11 @@ def position_hessians_kernel(u, ocp, pen, lists, ro, H2):  # pragma: no cover - 
     n = u.shape[0] // 3
     P = ro.P
     cloud = ocp.cloud
+    counts = ocp.counts
     nb_idx = lists.idx
+    nb_meta = lists.meta
+    r_list2 = pen.r_list2
+    margin2 = pen.margin2
     y = pen.y
     use_y = pen.use_y
     c = pen.c
@@ -88,7 +92,7 @@ def position_hessians_kernel(u, ocp, pen, lists, ro, H2):  # pragma: no cover - 
     for j in range(FIRST_CONSTRAINED_STEP, n + 1):
         px = P[j, 0]
         py = P[j, 1]
-        cnt = neighbour_list_at(j, px, py, ocp, pen, lists)
+        cnt = neighbour_list_at(j, px, py, cloud, counts, nb_idx, nb_meta, r_list2, margin2)
         hxx = 0.0
         hxy = 0.0
         hyy = 0.0
