@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from pcmpc.sim.lidar import Lidar, LidarConfig
-from pcmpc.sim.world import OccupancyGrid, World, load_world, world_from_obstacles
+from pcmpc.sim.worlds import OccupancyGrid, World, load_world, world_from_obstacles
 
 SHARED = Path(__file__).resolve().parents[1] / ".." / "shared" / "data"
 

@@ -34,7 +34,7 @@ from pcmpc.sim.batch import (
     sample_start_goal_pairs,
 )
 from pcmpc.sim.local_planner import GapSubgoalPlanner, PlannerConfig, ScanRecorder, cost_to_go
-from pcmpc.sim.world import world_from_obstacles
+from pcmpc.sim.worlds import world_from_obstacles
 
 SHARED = Path(__file__).resolve().parents[1].parent / "shared" / "data"
 
@@ -133,7 +133,7 @@ def test_reference_path_length_and_optimal_time_on_a_hand_made_path():
 
 
 def test_barn_containment_is_the_gazebo_worlds_wall():
-    from pcmpc.sim.world import load_sdf_world
+    from pcmpc.sim.worlds import load_sdf_world
 
     w = load_sdf_world(shared("barn/world_files/world_250.world"))
     below = w.circles[w.circles[:, 1] < 5.1]  # everything under the obstacle field

@@ -15,7 +15,7 @@ from pcmpc.sim.metrics import run_metrics
 from pcmpc.sim.plants import KinematicPlant, QuadrotorPlant
 from pcmpc.sim.runner import RunConfig, Termination, WaypointList, run_closed_loop
 from pcmpc.sim.scenario import builtin_scenarios, load_scenario, resolve_scenario
-from pcmpc.sim.world import world_from_obstacles
+from pcmpc.sim.worlds import world_from_obstacles
 
 REFERENCE = Path(__file__).parent / "data" / "regression" / "scenario_A_kinematic.npz"
 # A generous time budget makes every solve run to its iteration caps, never to the

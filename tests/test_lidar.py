@@ -17,7 +17,7 @@ import pytest
 
 from pcmpc.cloud import LaserScan
 from pcmpc.sim.lidar import Lidar, LidarConfig
-from pcmpc.sim.world import OccupancyGrid, World, load_world, world_from_obstacles
+from pcmpc.sim.worlds import OccupancyGrid, World, load_world, world_from_obstacles
 
 TOL = 1e-9
 SHARED = Path(__file__).resolve().parents[1].parent / "shared" / "data"

@@ -16,7 +16,7 @@ from PIL import Image
 
 from pcmpc import plots
 from pcmpc.sim.runner import RunLog, Termination
-from pcmpc.sim.world import OccupancyGrid, World, load_map_server_yaml
+from pcmpc.sim.worlds import OccupancyGrid, World, load_map_server_yaml
 
 D_S = 0.7
 
@@ -292,7 +292,7 @@ def test_closed_loop_run_end_to_end(tmp_path):
     from pcmpc.sim.lidar import Lidar, LidarConfig
     from pcmpc.sim.plants import KinematicPlant
     from pcmpc.sim.runner import RunConfig, run_closed_loop
-    from pcmpc.sim.world import world_from_obstacles
+    from pcmpc.sim.worlds import world_from_obstacles
 
     world = world_from_obstacles([{"type": "cylinder", "center": [0, 2.5], "radius": 0.5}], source="A")
     lidar = Lidar(LidarConfig(angle_min_rad=-math.pi + math.radians(0.25)))

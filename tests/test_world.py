@@ -1,4 +1,4 @@
-"""Tests of pcmpc.sim.world: loaders (hand-written files and the shared external data),
+"""Tests of pcmpc.sim.worlds: loaders (hand-written files and the shared external data),
 error reporting, and the exactness of distance() and raycast().
 
 Expected numbers are derived by hand in the comments next to them. Unless said otherwise the
@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 from matplotlib.path import Path as MplPath
 
-from pcmpc.sim.world import (
+from pcmpc.sim.worlds import (
     OccupancyGrid,
     World,
     WorldFileError,

@@ -36,7 +36,7 @@ from PIL import Image  # a matplotlib dependency; PillowWriter uses it too
 
 if TYPE_CHECKING:  # the core must not import the simulation layer at run time
     from .sim.runner import RunLog
-    from .sim.world import World
+    from .sim.worlds import World
 
 __all__ = [
     "DPI",

@@ -17,7 +17,7 @@ World sets (each positional argument is one set, summarised on its own):
   file are skipped (the shared copy holds 30 of the 300 worlds);
 * a folder: its ``*.npy`` (BARN grids), ``*.yaml``/``*.yml`` worlds (map_server or
   primitive; other YAML files are ignored) and ``*.world`` files;
-* a glob pattern or a single file of any format :func:`pcmpc.sim.world.load_world` reads
+* a glob pattern or a single file of any format :func:`pcmpc.sim.worlds.load_world` reads
   (SDF is loaded with ``missing_models="skip"`` and ``unsupported_geometry="skip"``).
 
 Start/goal pairs: BARN worlds use the benchmark's own pair (start (-2.25, 3.0) heading +y,
@@ -290,7 +290,7 @@ def barn_world(grid: Any, *, containment: bool = True, source: str = "<barn grid
     """A BARN world: the grid's cylinders (:func:`world_from_barn_grid`) plus, by default,
     the containment wall (:func:`barn_containment_circles`). ``grid``: a path to
     ``grid_i.npy`` or the array."""
-    from .world import World, load_barn_grid, world_from_barn_grid
+    from .worlds import World, load_barn_grid, world_from_barn_grid
 
     if isinstance(grid, (str, Path)):
         w = load_barn_grid(grid)
@@ -353,7 +353,7 @@ def barn_map_offset_cells(map_yaml: str | Path, grid: Any) -> dict[str, Any]:
     occupied map cells against the grid + containment of the Gazebo world that matches best
     (count of cells in common), and the match at (0, 0). Used to check and document the
     map files' one-cell offset in y (tests/test_batch.py, docs/results_worlds.md)."""
-    from .world import load_map_server_yaml
+    from .worlds import load_map_server_yaml
 
     g = load_map_server_yaml(map_yaml).grid
     occ = g.occupied
@@ -452,7 +452,7 @@ def _load_world_entry(path: str, kind: str):
     if key not in _WORLD_CACHE:
         import warnings
 
-        from .world import WorldFileWarning, load_world
+        from .worlds import WorldFileWarning, load_world
 
         if kind == "barn":
             w = barn_world(path)

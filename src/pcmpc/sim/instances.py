@@ -20,7 +20,7 @@ import numpy as np
 from ..config import ControllerConfig
 from ..problem import Problem
 from .lidar import Lidar, LidarConfig
-from .world import World, world_from_obstacles
+from .worlds import World, world_from_obstacles
 
 __all__ = ["Instance", "KINDS", "make_instance", "make_instances"]
 

@@ -1,4 +1,4 @@
-"""A simulated planar (2D) lidar scanning a :class:`pcmpc.sim.world.World`.
+"""A simulated planar (2D) lidar scanning a :class:`pcmpc.sim.worlds.World`.
 
 Frames: the sensor sits at the vehicle position (x, y) and height z + mounting height,
 aligned with the vehicle body (x forward, y left). Beam i points at body angle
@@ -29,7 +29,7 @@ import numpy as np
 
 from pcmpc._checks import finite_float
 from pcmpc.cloud import LaserScan
-from pcmpc.sim.world import World
+from pcmpc.sim.worlds import World
 
 __all__ = ["LidarConfig", "Lidar"]
 

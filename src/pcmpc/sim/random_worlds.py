@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .world import World, world_from_obstacles
+from .worlds import World, world_from_obstacles
 
 __all__ = ["RandomWorld", "random_world"]
 

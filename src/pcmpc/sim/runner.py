@@ -27,7 +27,7 @@ from .._checks import positive_float, vector
 from ..controller import BackupController, Waypoint
 from .lidar import Lidar
 from .plants import Plant
-from .world import World
+from .worlds import World
 
 __all__ = [
     "Termination",

@@ -14,7 +14,7 @@ Scenario YAML (the built-in ones are in ``pcmpc/scenarios/``)::
     goal_tolerance_m: 0.1
     body_radius_m: 0.25
     lidar: {num_beams: 360, max_range_m: 10, range_noise_std_m: 0.0, ...}   # LidarConfig fields
-    obstacles: [...]              # primitive list (see pcmpc.sim.world), or
+    obstacles: [...]              # primitive list (see pcmpc.sim.worlds.primitives), or
     world: relative/path.yaml     # any file load_world reads (map_server, BARN .npy, SDF)
 
 Unknown top-level keys are refused by name (a typo must not silently change a run).
@@ -34,7 +34,7 @@ from .._checks import read_yaml, vector
 from ..controller import Waypoint
 from .lidar import LidarConfig
 from .runner import FixedWaypoint, RunConfig, WaypointList
-from .world import World, WorldFileError, load_world, world_from_obstacles
+from .worlds import World, WorldFileError, load_world, world_from_obstacles
 
 __all__ = ["Scenario", "load_scenario", "builtin_scenarios", "resolve_scenario"]
 
