@@ -22,7 +22,6 @@ from pcmpc.config import load_config
 from pcmpc.sim import batch
 from pcmpc.sim.batch import (
     BatchSpec,
-    GroundPlant,
     barn_containment_circles,
     barn_optimal_time_s,
     barn_reference_path_m,
@@ -34,6 +33,7 @@ from pcmpc.sim.batch import (
     sample_start_goal_pairs,
 )
 from pcmpc.sim.local_planner import GapSubgoalPlanner, PlannerConfig, ScanRecorder, cost_to_go
+from pcmpc.sim.plants import GroundPlant
 from pcmpc.sim.worlds import world_from_obstacles
 
 SHARED = Path(__file__).resolve().parents[1].parent / "shared" / "data"
@@ -262,7 +262,7 @@ def test_rerun_skips_finished_runs_and_survives_a_cut_line(tiny, monkeypatch):
     def boom(spec):
         raise AssertionError("recomputed a finished run")
 
-    monkeypatch.setattr(batch, "execute_run", boom)
+    monkeypatch.setattr(batch.execute, "execute_run", boom)  # where run_batch looks it up
     again = run_batch(_spec(tiny, out), progress=False)
     assert again.computed == 0 and again.skipped == 2
     assert _strip(again.records) == _strip(first.records)

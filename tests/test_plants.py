@@ -295,7 +295,7 @@ class TestQuadrotorModel:
     """The compiled kernels are rotorpy's model, term by term."""
 
     def test_derivative_matches_rotorpy(self, rotorpy_objects):
-        from pcmpc.sim import plants
+        from pcmpc.sim.plants import quadrotor as plants
 
         _, veh, _ = rotorpy_objects
         plant = QuadrotorPlant()
@@ -321,7 +321,7 @@ class TestQuadrotorModel:
             np.testing.assert_allclose(mine, np.r_[ref[:13], ref[16:]], rtol=1e-12, atol=1e-12 * np.abs(ref).max())
 
     def test_control_law_matches_se3control(self, rotorpy_objects):
-        from pcmpc.sim import plants
+        from pcmpc.sim.plants import quadrotor as plants
 
         _, _, se3 = rotorpy_objects
         plant = QuadrotorPlant()

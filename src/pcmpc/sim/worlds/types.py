@@ -67,7 +67,6 @@ def _z_ranges(z: Any, count: int, name: str) -> np.ndarray:
     return _readonly(out.astype(float))
 
 
-
 @dataclass(frozen=True, eq=False)
 class OccupancyGrid:
     """An occupancy grid; every occupied cell is a solid square obstacle.

@@ -1,34 +1,9 @@
-"""Simulated plants: what the backup controller's velocity reference actually drives.
+"""The quadrotor plant: a rotorpy rigid body with rotor dynamics, flown by SE3Control behind a
+first-order-model trajectory follower (the package docstring describes the chain).
 
-The chain simulated here is the one below the NMPC:
-
-    backup controller (NMPC, every T_s)  --u, velocity reference, world frame, m/s-->
-    trajectory follower  --p_des, v_des, a_des, yaw-->  low-level control (SE(3))
-    --rotor speed commands-->  MAV (rigid body + rotors + aerodynamics)
-
-Two plants implement one ``Plant`` protocol (reset / step / state / name):
-
-* ``KinematicPlant`` is the NMPC's own prediction model, p' = v, v' = (K_v u - v) / tau_v,
-  stepped with forward Euler. With no noise and ``substeps=1`` it reproduces the
-  controller's prediction (``pcmpc.model``) exactly: a zero-mismatch baseline.
-* ``QuadrotorPlant`` is a rigid-body quadrotor with first-order rotor dynamics and
-  rotorpy's aerodynamic model (parasitic drag, rotor drag, induced inflow, translational
-  lift), parameters from ``rotorpy.vehicles.<vehicle>_params``, flown by rotorpy's
-  ``SE3Control`` geometric controller. A trajectory follower between u and SE3Control
-  shapes the reference with the NMPC's first-order model, so that the closed loop
-  "u -> vehicle velocity" behaves like the model the NMPC assumes (the paper's premise);
-  the residual mismatch (attitude and rotor lag, drag) is what the NMPC must tolerate.
-
-Frames and conventions: one world frame, z up, gravity -z, metres, seconds, radians. The
-velocity reference, positions and velocities are all in the world frame. Quaternions are
-scalar-last [x, y, z, w] (rotorpy's and scipy's convention) and rotate body to world;
-body rates are in the body frame. Yaw is the heading of the body x axis in the world
-x-y plane. The plants know nothing of the lidar or of the NMPC's local frame; rotating
-u from the NMPC's local frame to the world frame is the caller's job.
-
-Integration of the quadrotor: fixed inner step (default 5 ms), the SE3 command held over
-each inner step (a 200 Hz low-level controller), RK4 over the rigid body + rotor state.
-Two interchangeable backends compute that same model:
+Integration: fixed inner step (default 5 ms), the SE3 command held over each inner step (a
+200 Hz low-level controller), RK4 over the rigid body + rotor state. Two interchangeable
+backends compute that same model:
 
 * ``backend="numba"`` (default): the rotorpy equations (``Multirotor._s_dot_fn``,
   ``SE3Control.update``) written out in compiled loops over rotorpy's own parameters and
@@ -45,23 +20,15 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any, Protocol, runtime_checkable
+from typing import Any
 
 import numba as nb
 import numpy as np
 
-from .._checks import finite_float, vector
-from ..config import ModelConfig
+from ...config import ModelConfig
+from .base import PlantState, finite, frozen, positive_duration, vector3
 
-__all__ = [
-    "PlantState",
-    "Plant",
-    "KinematicPlant",
-    "QuadrotorFullState",
-    "QuadrotorPlant",
-    "VEHICLES",
-    "BACKENDS",
-]
+__all__ = ["QuadrotorFullState", "QuadrotorPlant", "VEHICLES", "BACKENDS"]
 
 #: vehicle name -> module of rotorpy holding its ``quad_params`` dict
 VEHICLES: dict[str, str] = {
@@ -71,168 +38,6 @@ VEHICLES: dict[str, str] = {
 
 #: integration backends of QuadrotorPlant
 BACKENDS: tuple[str, ...] = ("numba", "rotorpy")
-
-
-# --------------------------------------------------------------------------------------
-# Boundary validation
-# --------------------------------------------------------------------------------------
-
-
-def _vector3(name: str, value: Any) -> np.ndarray:
-    """A finite float array of shape (3,), or ValueError naming the argument."""
-    return vector(name, value, 3)
-
-
-_finite = finite_float
-
-
-def _duration(value: Any) -> float:
-    out = _finite("duration_s", value)
-    if out <= 0.0:
-        raise ValueError(f"duration_s must be > 0, got {value!r}")
-    return out
-
-
-def _frozen(arr: np.ndarray) -> np.ndarray:
-    """A read-only copy, so a returned state cannot be mutated behind the plant's back."""
-    out = np.array(arr, dtype=float, copy=True)
-    out.setflags(write=False)
-    return out
-
-
-# --------------------------------------------------------------------------------------
-# Interface
-# --------------------------------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class PlantState:
-    """Kinematic state of a plant at one instant.
-
-    time_s: simulated time since the last reset, s. position_m: (3,) world frame, m.
-    velocity_mps: (3,) world frame, m/s. yaw_rad: heading of the body x axis, rad, in
-    [-pi, pi]. The arrays are read-only copies.
-    """
-
-    time_s: float
-    position_m: np.ndarray
-    velocity_mps: np.ndarray
-    yaw_rad: float
-
-
-@runtime_checkable
-class Plant(Protocol):
-    """What the closed-loop runner drives: hold a velocity reference for a period, read back."""
-
-    def reset(self, position_m: Any, velocity_mps: Any = (0.0, 0.0, 0.0), yaw_rad: float = 0.0) -> PlantState:
-        """Restart at time 0 from the given position (m), velocity (m/s), yaw (rad)."""
-        ...
-
-    def step(self, velocity_reference_mps: Any, duration_s: float) -> PlantState:
-        """Hold the world-frame velocity reference (3,) m/s for duration_s s (one control
-        period) and return the state at its end."""
-        ...
-
-    @property
-    def state(self) -> PlantState: ...
-
-    @property
-    def name(self) -> str: ...
-
-
-# --------------------------------------------------------------------------------------
-# Kinematic plant: the NMPC's prediction model
-# --------------------------------------------------------------------------------------
-
-
-class KinematicPlant:
-    """The paper's first-order velocity model, stepped with forward Euler.
-
-    Per axis:  p_{k+1} = p_k + h v_k,   v_{k+1} = v_k + (h / tau_v) (K_v u - v_k) + w_k.
-
-    Step size h: with ``substeps=1`` the model's own sample time T_s, so a step of
-    duration T_s is exactly one step of the controller's prediction (``pcmpc.model``);
-    a longer duration is split into ceil(duration / T_s) equal steps of at most T_s.
-    With ``substeps > 1``, h = duration / substeps (finer Euler, closer to the
-    continuous model).
-
-    Process noise: w_k ~ N(0, sigma^2 (h / T_s) I_3) with sigma = velocity_noise_std_mps
-    (m/s), i.e. sigma per model sample time T_s, scaled like a random walk so the noise
-    per second does not depend on the step size. Noise needs an explicit, seeded
-    ``numpy.random.Generator``. Yaw never changes.
-    """
-
-    def __init__(
-        self,
-        model: ModelConfig = ModelConfig(),
-        velocity_noise_std_mps: float = 0.0,
-        rng: np.random.Generator | None = None,
-        substeps: int = 1,
-    ) -> None:
-        if not isinstance(model, ModelConfig):
-            raise ValueError(f"model must be a ModelConfig, got {model!r}")
-        sigma = _finite("velocity_noise_std_mps", velocity_noise_std_mps)
-        if sigma < 0.0:
-            raise ValueError(f"velocity_noise_std_mps must be >= 0, got {velocity_noise_std_mps!r}")
-        if rng is not None and not isinstance(rng, np.random.Generator):
-            raise ValueError(f"rng must be a numpy.random.Generator or None, got {type(rng).__name__}")
-        if sigma > 0.0 and rng is None:
-            # A hidden default generator would make runs irreproducible.
-            raise ValueError("rng must be a seeded numpy.random.Generator when velocity_noise_std_mps > 0")
-        if isinstance(substeps, bool) or not isinstance(substeps, (int, np.integer)) or substeps < 1:
-            raise ValueError(f"substeps must be an integer >= 1, got {substeps!r}")
-        self._model = model
-        self._sigma = sigma
-        self._rng = rng
-        self._substeps = int(substeps)
-        self._t = 0.0
-        self._p = np.zeros(3)
-        self._v = np.zeros(3)
-        self._yaw = 0.0
-
-    @property
-    def name(self) -> str:
-        return "kinematic"
-
-    @property
-    def model(self) -> ModelConfig:
-        return self._model
-
-    @property
-    def state(self) -> PlantState:
-        return PlantState(self._t, _frozen(self._p), _frozen(self._v), self._yaw)
-
-    def reset(self, position_m: Any, velocity_mps: Any = (0.0, 0.0, 0.0), yaw_rad: float = 0.0) -> PlantState:
-        """Restart at time 0. position_m, velocity_mps: (3,) world frame; yaw_rad: rad."""
-        self._p = _vector3("position_m", position_m)
-        self._v = _vector3("velocity_mps", velocity_mps)
-        self._yaw = math.remainder(_finite("yaw_rad", yaw_rad), 2.0 * math.pi)
-        self._t = 0.0
-        return self.state
-
-    def step(self, velocity_reference_mps: Any, duration_s: float) -> PlantState:
-        """Hold u = velocity_reference_mps (3,) m/s for duration_s s; Euler as in the class doc."""
-        u = _vector3("velocity_reference_mps", velocity_reference_mps)
-        duration = _duration(duration_s)
-        ts = self._model.sample_time_s
-        if self._substeps > 1:
-            n = self._substeps
-        else:
-            # The 1e-9 guard keeps duration == T_s (up to rounding) at exactly one step.
-            n = max(1, math.ceil(duration / ts - 1e-9))
-        h = duration / n
-        alpha = h / self._model.time_constant_s
-        target = self._model.velocity_gain * u
-        noise_std = self._sigma * math.sqrt(h / ts)
-        p, v = self._p, self._v
-        for _ in range(n):
-            p = p + h * v  # forward Euler: the position uses the velocity at the start of the step
-            v = v + alpha * (target - v)
-            if noise_std > 0.0:
-                v = v + noise_std * self._rng.standard_normal(3)
-        self._p, self._v = p, v
-        self._t += duration
-        return self.state
 
 
 # --------------------------------------------------------------------------------------
@@ -573,13 +378,13 @@ class QuadrotorPlant:
             raise ValueError(f"vehicle must be one of {sorted(VEHICLES)}, got {vehicle!r}")
         if backend not in BACKENDS:
             raise ValueError(f"backend must be one of {list(BACKENDS)}, got {backend!r}")
-        h = _finite("inner_step_s", inner_step_s)
+        h = finite("inner_step_s", inner_step_s)
         if h <= 0.0:
             raise ValueError(f"inner_step_s must be > 0, got {inner_step_s!r}")
-        ki = _finite("velocity_integral_gain_per_s2", velocity_integral_gain_per_s2)
+        ki = finite("velocity_integral_gain_per_s2", velocity_integral_gain_per_s2)
         if ki < 0.0:
             raise ValueError(f"velocity_integral_gain_per_s2 must be >= 0, got {velocity_integral_gain_per_s2!r}")
-        limit = _finite("integral_limit_mps2", integral_limit_mps2)
+        limit = finite("integral_limit_mps2", integral_limit_mps2)
         if limit < 0.0:
             raise ValueError(f"integral_limit_mps2 must be >= 0, got {integral_limit_mps2!r}")
 
@@ -596,7 +401,7 @@ class QuadrotorPlant:
         self._inner_step = h
         self._ki = ki
         self._integral_limit = limit
-        self._wind = _vector3("wind_mps", wind_mps)
+        self._wind = vector3("wind_mps", wind_mps)
         self._quad_params = params
         self._se3 = SE3Control(params)
         # Multirotor holds the physical constants (and is the rotorpy backend's integrator);
@@ -699,17 +504,17 @@ class QuadrotorPlant:
     def follower_velocity_mps(self) -> np.ndarray:
         """The follower's desired velocity v_des (3,) m/s at the end of the last step
         (where the next period's reference starts), read-only."""
-        return _frozen(self._v_des)
+        return frozen(self._v_des)
 
     @property
     def follower_integral_mps2(self) -> np.ndarray:
         """The follower's velocity-error integral term a_I (3,) m/s^2, read-only."""
-        return _frozen(self._integral)
+        return frozen(self._integral)
 
     @property
     def state(self) -> PlantState:
         s = self._s
-        return PlantState(self._t, _frozen(s[_X:_X + 3]), _frozen(s[_V:_V + 3]), _yaw_of(s[_Q:_Q + 4]))
+        return PlantState(self._t, frozen(s[_X:_X + 3]), frozen(s[_V:_V + 3]), _yaw_of(s[_Q:_Q + 4]))
 
     @property
     def full_state(self) -> QuadrotorFullState:
@@ -717,12 +522,12 @@ class QuadrotorPlant:
         s = self._s
         return QuadrotorFullState(
             self._t,
-            _frozen(s[_X:_X + 3]),
-            _frozen(s[_V:_V + 3]),
-            _frozen(s[_Q:_Q + 4]),
-            _frozen(s[_W:_W + 3]),
-            _frozen(s[_ROTORS:]),
-            _frozen(self._wind),
+            frozen(s[_X:_X + 3]),
+            frozen(s[_V:_V + 3]),
+            frozen(s[_Q:_Q + 4]),
+            frozen(s[_W:_W + 3]),
+            frozen(s[_ROTORS:]),
+            frozen(self._wind),
         )
 
     # ---------------------------------------------------------------- reset / step
@@ -731,9 +536,9 @@ class QuadrotorPlant:
         """Restart at time 0, level, at the given position (3,) m, velocity (3,) m/s and yaw
         (rad), zero body rates, every rotor at the hover speed; the follower restarts with
         v_des = velocity_mps and a zero integral."""
-        p = _vector3("position_m", position_m)
-        v = _vector3("velocity_mps", velocity_mps)
-        yaw = math.remainder(_finite("yaw_rad", yaw_rad), 2.0 * math.pi)
+        p = vector3("position_m", position_m)
+        v = vector3("velocity_mps", velocity_mps)
+        yaw = math.remainder(finite("yaw_rad", yaw_rad), 2.0 * math.pi)
         s = np.zeros(13 + self._n_rotors)
         s[_X:_X + 3] = p
         s[_V:_V + 3] = v
@@ -750,8 +555,8 @@ class QuadrotorPlant:
     def step(self, velocity_reference_mps: Any, duration_s: float) -> PlantState:
         """Hold the world-frame velocity reference (3,) m/s for duration_s s (one control
         period) and return the state at its end."""
-        u = _vector3("velocity_reference_mps", velocity_reference_mps)
-        duration = _duration(duration_s)
+        u = vector3("velocity_reference_mps", velocity_reference_mps)
+        duration = positive_duration(duration_s)
         n_inner = max(1, math.ceil(duration / self._inner_step - 1e-9))
         target = self._model.velocity_gain * u
         tau = self._model.time_constant_s

@@ -1,34 +1,15 @@
-"""The ``pcmpc`` command line.
-
-    pcmpc demo                      scenario A on the kinematic plant, figures in out/demo/
-    pcmpc scenarios                 list the built-in scenarios
-    pcmpc simulate A --plant quadrotor --gif
-    pcmpc simulate my_map.yaml --start 0 0 1 --goal 4 3 1
-
-User errors (a bad file, option or value) print one line ``pcmpc: error: ...`` and exit
-with status 2; ``--debug`` shows the traceback instead.
-"""
+"""``pcmpc demo``, ``pcmpc simulate`` and ``pcmpc scenarios``: one closed-loop run of a
+scenario or a world file, and the list of built-in scenarios."""
 
 from __future__ import annotations
 
 import argparse
-import importlib
-import sys
 import textwrap
 from pathlib import Path
-from typing import Sequence
 
-__all__ = ["main"]
+__all__ = ["PLANTS", "add_parsers", "run_scenario", "list_scenarios"]
 
 PLANTS = ("kinematic", "quadrotor")
-
-# Subcommands implemented in their own modules: (name, module, help). Each module defines
-# ``add_arguments(parser)`` and ``run(args) -> int`` and keeps its heavy imports inside
-# ``run``, so that ``pcmpc --help`` stays fast.
-_PLUGIN_COMMANDS = (
-    ("replay", "pcmpc.replay", "run the controller over recorded scans (ROS 1/2 bags, CARMEN logs)"),
-    ("bench-worlds", "pcmpc.sim.batch", "run many worlds (BARN, maps, SDF) in parallel and summarise"),
-)
 
 
 def _add_run_options(p: argparse.ArgumentParser, default_out: str) -> None:
@@ -44,20 +25,8 @@ def _add_run_options(p: argparse.ArgumentParser, default_out: str) -> None:
     p.add_argument("--no-plots", action="store_true", help="write metrics only (faster)")
 
 
-def _parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(
-        prog="pcmpc",
-        description=textwrap.dedent(
-            """\
-            Point-cloud NMPC backup controller: keeps a safety distance from every point
-            of the local lidar cloud. Start with `pcmpc demo`, then `pcmpc scenarios`
-            and `pcmpc simulate NAME`."""
-        ),
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
-    ap.add_argument("--debug", action="store_true", help="show tracebacks for errors")
-    sub = ap.add_subparsers(dest="command", metavar="COMMAND")
-
+def add_parsers(sub: argparse._SubParsersAction) -> None:
+    """Register ``demo``, ``simulate`` and ``scenarios`` on the subcommand parsers ``sub``."""
     demo = sub.add_parser("demo", help="run scenario A (one cylinder ahead) and write its figures",
                           description="Run the paper's scenario A and write figures + metrics to --out.")
     _add_run_options(demo, "out/demo")
@@ -80,29 +49,19 @@ def _parser() -> argparse.ArgumentParser:
     _add_run_options(sim, "out")
 
     sub.add_parser("scenarios", help="list the built-in scenarios")
-    for name, module_name, help_text in _PLUGIN_COMMANDS:
-        try:
-            module = importlib.import_module(module_name)
-        except ModuleNotFoundError as exc:
-            if exc.name != module_name:
-                raise
-            continue  # not part of this build
-        p = sub.add_parser(name, help=help_text, description=(module.__doc__ or help_text).strip().splitlines()[0],
-                           formatter_class=argparse.RawDescriptionHelpFormatter)
-        module.add_arguments(p)
-        p.set_defaults(_plugin=module)
-    return ap
 
 
-def _run(args: argparse.Namespace, target: str) -> int:
+def run_scenario(args: argparse.Namespace, target: str) -> int:
+    """Run ``target`` (a scenario name or file, or a world file) as ``args`` say; 0 on success."""
     import numpy as np
 
-    from .config import ControllerConfig, load_config
-    from .controller import BackupController
-    from .sim.lidar import Lidar
-    from .sim.metrics import run_metrics, write_metrics
-    from .sim.runner import run_closed_loop
-    from .sim.scenario import resolve_scenario
+    from ..config import ControllerConfig, load_config
+    from ..controller import BackupController
+    from ..sim.lidar import Lidar
+    from ..sim.metrics import run_metrics, write_metrics
+    from ..sim.plants import make_plant
+    from ..sim.runner import run_closed_loop
+    from ..sim.scenario import resolve_scenario
 
     cfg = load_config(args.config) if args.config else ControllerConfig()
     scen = resolve_scenario(target)
@@ -117,7 +76,7 @@ def _run(args: argparse.Namespace, target: str) -> int:
         raise ValueError(f"--duration must be > 0, got {args.duration}")
     start, goal = getattr(args, "start", None), getattr(args, "goal", None)  # demo has neither
     scen = scen.with_overrides(start_m=start, goal_m=goal, duration_s=args.duration, **lidar_changes)
-    plant = _make_plant(args.plant, cfg)
+    plant = make_plant(args.plant, cfg.model)
     lidar = Lidar(scen.lidar, np.random.default_rng(args.seed))
     out = Path(args.out) / f"{scen.name}_{args.plant}" if args.command == "simulate" else Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -132,7 +91,7 @@ def _run(args: argparse.Namespace, target: str) -> int:
     metrics = run_metrics(log)
     files = [write_metrics(metrics, out / "metrics.json")]
     if not args.no_plots:
-        from .plots import plot_run
+        from ..plots import plot_run
 
         files += list(plot_run(log, out, gif=args.gif).values())
     print(
@@ -146,16 +105,9 @@ def _run(args: argparse.Namespace, target: str) -> int:
     return 0
 
 
-def _make_plant(name: str, cfg):
-    from .sim.plants import KinematicPlant, QuadrotorPlant
-
-    if name == "kinematic":
-        return KinematicPlant(model=cfg.model)
-    return QuadrotorPlant(model=cfg.model)
-
-
-def _scenarios() -> int:
-    from .sim.scenario import builtin_scenarios, load_scenario
+def list_scenarios() -> int:
+    """Print the built-in scenarios; 0."""
+    from ..sim.scenario import builtin_scenarios, load_scenario
 
     for name, path in builtin_scenarios().items():
         s = load_scenario(path)
@@ -163,28 +115,3 @@ def _scenarios() -> int:
         print(f"{name:4s} {s.title} — goal ({goal}), expected: {s.expect}")
         print(textwrap.indent(textwrap.fill(s.description, 84), "     "))
     return 0
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    parser = _parser()
-    args = parser.parse_args(argv)
-    if args.command is None:
-        parser.print_help()
-        return 2
-    try:
-        if args.command == "scenarios":
-            return _scenarios()
-        if args.command == "demo":
-            return _run(args, "A")
-        if getattr(args, "_plugin", None) is not None:
-            return int(args._plugin.run(args))
-        return _run(args, args.target)
-    except (ValueError, OSError) as exc:
-        if args.debug:
-            raise
-        print(f"pcmpc: error: {exc}", file=sys.stderr)
-        return 2
-
-
-if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())

@@ -1,0 +1,79 @@
+"""Benchmark many worlds (BARN grids, map_server maps, Gazebo SDF) in parallel, resumably.
+
+``pcmpc bench-worlds``: the options, and the command that runs a batch
+(:func:`pcmpc.sim.batch.run_batch`, documented in :mod:`pcmpc.sim.batch`), prints its
+summary table and, with ``--figures``, writes the BARN figure (:mod:`pcmpc.plots`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from ..sim.batch import BARN_TIME_LIMIT_S, PLANNERS, PLANTS, BatchSpec, run_batch, summary_markdown
+
+__all__ = ["add_arguments", "run"]
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    """Options of ``pcmpc bench-worlds`` (no heavy imports here)."""
+    p.add_argument("worlds", nargs="+", metavar="WORLDS",
+                   help="world sets: barn:A-B[@FOLDER], barn:i,j,..., a folder, a glob pattern or a file")
+    p.add_argument("--barn-dir", metavar="DIR", help="BARN folder for barn: sets (default: $PCMPC_BARN_DIR or ../shared/data/barn)")
+    p.add_argument("--pairs", metavar="FILE", help="YAML of start/goal pairs per world (non-BARN worlds)")
+    p.add_argument("--num-pairs", type=int, default=20, metavar="N", help="pairs sampled per non-BARN world without --pairs (default: %(default)s)")
+    p.add_argument("--pair-seed", type=int, default=0, metavar="S", help="seed of the pair sampling (default: %(default)s)")
+    p.add_argument("--min-clearance", type=float, metavar="M", help="clearance of sampled starts and goals (default: d_s + 0.1 m)")
+    p.add_argument("--min-separation", type=float, default=3.0, metavar="M", help="start-goal distance of sampled pairs (default: %(default)s)")
+    p.add_argument("--seeds", type=int, nargs="+", default=[0], metavar="S", help="run seeds: lidar / estimate noise (default: 0)")
+    p.add_argument("--plant", choices=PLANTS, default="ground",
+                   help="ground: planar kinematic model, z locked; kinematic: the NMPC's model; quadrotor: rotorpy "
+                        "rigid body at --altitude (default: %(default)s)")
+    p.add_argument("--config", metavar="FILE|NAME", default="ground_robot",
+                   help="controller configuration: a YAML file, a built-in name (ground_robot) or 'paper' (default: %(default)s)")
+    p.add_argument("--time-budget", type=float, metavar="S", help="override the solver time budget (e.g. 10: results independent of machine load)")
+    p.add_argument("--planner", choices=PLANNERS, default="none",
+                   help="high-level waypoint source: none (the goal itself) or gap (sub-goals over the current scan)")
+    p.add_argument("--duration", type=float, default=BARN_TIME_LIMIT_S, metavar="S", help="simulated time limit per run (default: %(default)s)")
+    p.add_argument("--goal-tolerance", type=float, metavar="M", help="reached radius (default: 1.0 on BARN worlds, 0.5 elsewhere)")
+    p.add_argument("--body-radius", type=float, default=0.33, metavar="M", help="collision disc radius (default: %(default)s, Jackal circumscribed)")
+    p.add_argument("--altitude", type=float, default=0.3, metavar="M", help="z of starts and goals (default: %(default)s)")
+    p.add_argument("--lidar-noise", type=float, metavar="STD_M", help="lidar range noise, standard deviation (m)")
+    p.add_argument("--out", metavar="DIR", default="out/bench-worlds", help="output folder (default: %(default)s)")
+    p.add_argument("--workers", type=int, metavar="N", help="worker processes (default: the machine's cores)")
+    p.add_argument("--scheduler", metavar="ADDRESS", help="run on an existing Dask cluster (needs dask[distributed])")
+    p.add_argument("--retry-errors", action="store_true", help="rerun the runs recorded with outcome 'error'")
+    p.add_argument("--figures", action="store_true", help="also write figures (BARN: success vs metrics) to OUT/figures")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def run(args: argparse.Namespace) -> int:
+    """``pcmpc bench-worlds``: run the batch, print the summary table and the files."""
+    lidar = {}
+    if args.lidar_noise is not None:
+        if not args.lidar_noise >= 0:
+            raise ValueError(f"--lidar-noise must be >= 0, got {args.lidar_noise}")
+        lidar["range_noise_std_m"] = args.lidar_noise
+    spec = BatchSpec(
+        worlds=args.worlds, out_dir=args.out, barn_dir=args.barn_dir, pairs_file=args.pairs, num_pairs=args.num_pairs,
+        pair_seed=args.pair_seed, min_clearance_m=args.min_clearance, min_separation_m=args.min_separation,
+        seeds=args.seeds, plant=args.plant, config=args.config, time_budget_s=args.time_budget, planner=args.planner,
+        duration_s=args.duration, goal_tolerance_m=args.goal_tolerance, body_radius_m=args.body_radius,
+        altitude_m=args.altitude, lidar=lidar, workers=args.workers, scheduler=args.scheduler,
+        retry_errors=args.retry_errors,
+    )
+    res = run_batch(spec, progress=not args.no_progress)
+    for ws in res.sets:
+        if ws.skipped:
+            print(f"{ws.name}: {len(ws.skipped)} index(es) without a grid file skipped", file=sys.stderr)
+    print(f"{res.computed} run(s) computed, {res.skipped} already in {res.files['results']}")
+    print(summary_markdown(res.summary_rows))
+    if args.figures and any(r.get("kind") == "barn" for r in res.records):
+        from ..plots import plot_success_vs_metrics
+
+        f = plot_success_vs_metrics(res.records, Path(args.out) / "figures" / "barn_success_vs_metrics.png")
+        res.files["figure"] = f
+    for name, f in res.files.items():
+        print(f"  wrote {f}" if name != "results" else f"  results in {f}")
+    return 0

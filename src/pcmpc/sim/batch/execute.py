@@ -1,0 +1,299 @@
+"""Running a batch: one run in this process (:func:`execute_run`), many on a process pool
+or a Dask cluster, resumable through the results store (:func:`run_batch`).
+
+Parallelism: ``concurrent.futures.ProcessPoolExecutor`` over ``workers`` processes
+(default: the machine's cores); every worker builds its own world, controller and plant
+from the picklable :class:`~pcmpc.sim.batch.specs.RunSpec` (numba kernels are cached on
+disk, so a worker starts in about a second). A ``scheduler`` address sends the same runs
+to an existing Dask cluster through ``dask.distributed.Client(ADDRESS)`` (same futures
+interface; dask is imported only then). Results do not depend on the executor for a
+configuration whose solver time budget is never reached (``time_budget_s``).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable, Iterable, Mapping
+
+import numpy as np
+
+from ...config import ControllerConfig
+from ...controller import BackupController
+from ..lidar import Lidar, LidarConfig
+from ..local_planner import GapSubgoalPlanner, PlannerConfig, ScanRecorder
+from ..metrics import run_metrics
+from ..plants import make_plant
+from ..runner import RunConfig, Termination, run_closed_loop
+from .barn import BARN_TIME_LIMIT_S, barn_run_reference, barn_score
+from .specs import SCHEMA, BatchSpec, RunSpec, plan_runs
+from .store import RESULTS_FILE, append_record, finished_records
+from .summary import summarize, write_summary
+from .worldsets import WorldSet, load_world_entry
+
+__all__ = ["code_digest", "execute_run", "rerun_log", "BatchResult", "run_batch"]
+
+# Record fields copied unchanged from pcmpc.sim.metrics.run_metrics, in record order.
+_METRIC_FIELDS = (
+    "duration_s",
+    "steps",
+    "path_length_m",
+    "final_distance_to_goal_m",
+    "min_true_distance_m",
+    "min_lidar_distance_m",
+    "max_violation_m",
+    "collisions",
+    "solve_time_mean_ms",
+    "solve_time_p95_ms",
+    "solve_time_max_ms",
+    "status_counts",
+    "final_position_m",
+)
+
+
+def _build_and_run(spec: RunSpec):
+    """(RunLog, planner or None) of one run."""
+    cfg = ControllerConfig.from_dict(spec.config)
+    world = load_world_entry(spec.world.path, spec.world.kind)
+    lidar_cfg = LidarConfig(**spec.lidar)
+    lidar = Lidar(lidar_cfg, np.random.default_rng([spec.seed, 1]))
+    plant = make_plant(spec.plant, cfg.model)
+    run_cfg = RunConfig(
+        duration_s=spec.duration_s,
+        goal_tolerance_m=spec.goal_tolerance_m,
+        body_radius_m=spec.body_radius_m,
+        stuck_window_s=spec.stuck_window_s,
+        seed=spec.seed,
+    )
+    goal = np.asarray(spec.pair.goal_m, dtype=float)
+    planner = None
+    if spec.planner is not None:
+        lidar = ScanRecorder(lidar)
+        planner = GapSubgoalPlanner(goal, lidar, PlannerConfig(**spec.planner))
+        waypoints = planner
+    else:
+        waypoints = goal
+    log = run_closed_loop(
+        world, BackupController(cfg), plant, lidar, waypoints, np.asarray(spec.pair.start_m, dtype=float), run_cfg,
+        start_yaw_rad=spec.pair.start_yaw_rad, name=f"{spec.world.name} {spec.pair.label}",
+    )
+    return log, planner
+
+
+_CODE_DIGEST: str | None = None
+
+
+def code_digest() -> str:
+    """Short hash of the pcmpc sources this process runs (every ``*.py`` of the package, as
+    on disk when first asked): provenance for a record, not part of its key — results of a
+    tree under edit can then be told apart."""
+    global _CODE_DIGEST
+    if _CODE_DIGEST is None:
+        root = Path(__file__).resolve().parents[2]  # src/pcmpc/sim/batch/execute.py -> src/pcmpc
+        h = hashlib.sha1()
+        for f in sorted(root.rglob("*.py")):
+            h.update(str(f.relative_to(root)).encode())
+            h.update(f.read_bytes())
+        _CODE_DIGEST = h.hexdigest()[:10]
+    return _CODE_DIGEST
+
+
+def execute_run(spec: RunSpec | Mapping[str, Any]) -> dict[str, Any]:
+    """Run one :class:`RunSpec` (or its dict) and return its JSON record. Never raises for a
+    failing run: an exception becomes ``outcome: "error"`` with its message."""
+    if not isinstance(spec, RunSpec):
+        spec = RunSpec.from_dict(spec)
+    t0 = time.perf_counter()
+    rec: dict[str, Any] = {
+        "key": spec.key,
+        "schema": SCHEMA,
+        "set": spec.set_name,
+        "world": spec.world.name,
+        "world_file": spec.world.path,
+        "kind": spec.world.kind,
+        "barn_index": spec.world.barn_index,
+        "pair": spec.pair.label,
+        "start_m": list(spec.pair.start_m),
+        "goal_m": list(spec.pair.goal_m),
+        "seed": spec.seed,
+        "plant": spec.plant,
+        "planner": "gap" if spec.planner is not None else "none",
+        "config_name": spec.config_name,
+        "settings_hash": spec.settings_hash,
+        "safety_distance_m": spec.config["safety"]["distance_m"],
+        "body_radius_m": spec.body_radius_m,
+        "code_digest": code_digest(),
+    }
+    try:
+        log, planner = _build_and_run(spec)
+    except Exception as exc:  # a bad start, a world that fails to load ...: recorded, not raised
+        rec.update(outcome="error", success=False, error=f"{type(exc).__name__}: {exc}")
+        rec["wall_time_s"] = time.perf_counter() - t0
+        rec["spec"] = spec.to_dict()
+        return rec
+    m = run_metrics(log)
+    term = log.termination
+    collided = m["collisions"] > 0 or term is Termination.COLLISION
+    reached = term is Termination.REACHED and not collided
+    if reached:
+        outcome = "success"
+    elif collided:
+        outcome = "collision"
+    elif term is Termination.STUCK:
+        outcome = "stuck"
+    else:
+        outcome = "timeout"
+    rec.update(
+        outcome=outcome,
+        success=reached,
+        termination=term.value,
+        time_s=m["time_to_goal_s"] if reached else None,
+    )
+    rec.update({k: m[k] for k in _METRIC_FIELDS})
+    if planner is not None:
+        rec["planner_replans"] = planner.replans
+        rec["planner_no_route"] = planner.no_route
+    if spec.world.kind == "barn":
+        ref = barn_run_reference(spec.world, spec.pair)
+        rec["barn_metrics"] = ref["metrics"]
+        rec["reference_path_m"] = ref["reference_path_m"]
+        rec["optimal_time_s"] = ref["optimal_time_s"]
+        within = reached and m["time_to_goal_s"] is not None and m["time_to_goal_s"] <= BARN_TIME_LIMIT_S
+        if ref["optimal_time_s"] is not None:
+            rec["score"] = barn_score(within, m["time_to_goal_s"], ref["optimal_time_s"])
+    # A coarse trajectory (every 5th step, cm) for figures without a re-run.
+    traj = log.trajectory_m()[::5, :2]
+    rec["trajectory_xy"] = np.round(traj, 2).tolist()
+    rec["wall_time_s"] = time.perf_counter() - t0
+    rec["worker_pid"] = os.getpid()
+    rec["spec"] = spec.to_dict()
+    return rec
+
+
+def rerun_log(record_or_spec: Mapping[str, Any] | RunSpec):
+    """Re-run a record's run in this process and return its RunLog (for figures). Identical
+    to the recorded run when the solver never reached its time budget."""
+    spec = record_or_spec if isinstance(record_or_spec, RunSpec) else RunSpec.from_dict(record_or_spec["spec"])
+    log, _ = _build_and_run(spec)
+    return log
+
+
+@dataclass
+class BatchResult:
+    """What :func:`run_batch` did. records: this batch's records (old and new), in run
+    order. computed / skipped: counts. files: written paths by name."""
+
+    records: list[dict[str, Any]]
+    computed: int
+    skipped: int
+    files: dict[str, Path]
+    sets: list[WorldSet]
+    summary_rows: list[dict[str, Any]]
+
+
+def _progress(total: int, desc: str, enabled: bool):
+    if not enabled:
+        return None
+    try:
+        from tqdm import tqdm
+    except ImportError:  # pragma: no cover - tqdm is in the sim extra
+        return None
+    return tqdm(total=total, desc=desc, unit="run", disable=None, leave=True)
+
+
+def _iter_process_pool(pending: list[RunSpec], workers: int):
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+
+    # spawn: no fork of a parent that may hold threads (tqdm's monitor, dask, BLAS pools).
+    with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn")) as pool:
+        futures = [pool.submit(execute_run, r.to_dict()) for r in pending]
+        try:
+            for fut in as_completed(futures):
+                yield fut.result()
+        except BaseException:
+            for f in futures:
+                f.cancel()
+            raise
+
+
+def _iter_dask(pending: list[RunSpec], scheduler: Any):
+    try:
+        from dask.distributed import Client, as_completed
+    except ImportError:
+        raise ValueError(
+            "--scheduler needs dask.distributed: pip install 'dask[distributed]' (or the pcmpc[dask] extra)"
+        ) from None
+    own = not isinstance(scheduler, Client)
+    client = Client(scheduler) if own else scheduler
+    try:
+        futures = [client.submit(execute_run, r.to_dict(), pure=False, key=f"pcmpc-run-{i}-{time.time_ns()}") for i, r in enumerate(pending)]
+        try:
+            for fut in as_completed(futures):
+                yield fut.result()
+        except BaseException:
+            client.cancel(futures)
+            raise
+    finally:
+        if own:
+            client.close()
+
+
+def run_batch(spec: BatchSpec, *, progress: bool = True, on_record: Callable[[dict], None] | None = None) -> BatchResult:
+    """Run (or resume) a batch: skips every run whose key is already in
+    ``out_dir/results.jsonl``, runs the rest serially (``workers=1``), on a process pool,
+    or on a Dask cluster, appends each finished record, then writes the summaries.
+
+    Workers are *spawned* (never forked from a parent that may hold threads), so a script
+    that calls this with ``workers > 1`` must do so under ``if __name__ == "__main__":``
+    (the workers re-import the main module, as with any spawn-based pool)."""
+    runs, sets = plan_runs(spec)
+    out = Path(spec.out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    results = out / RESULTS_FILE
+    done = finished_records(results, retry_errors=spec.retry_errors)
+    seen: set[str] = set()
+    pending = []
+    for r in runs:
+        if r.key in done or r.key in seen:
+            continue
+        seen.add(r.key)
+        pending.append(r)
+    workers = spec.workers or os.cpu_count() or 1
+    workers = max(1, min(workers, len(pending))) if pending else 1
+    bar = _progress(len(pending), f"bench-worlds ({spec.plant})", progress)
+    new: dict[str, dict] = {}
+    try:
+        if not pending:
+            it: Iterable[dict] = iter(())
+        elif spec.scheduler is not None:
+            it = _iter_dask(pending, spec.scheduler)
+        elif workers == 1:
+            it = (execute_run(r) for r in pending)
+        else:
+            it = _iter_process_pool(pending, workers)
+        for rec in it:
+            append_record(results, rec)
+            new[rec["key"]] = rec
+            if on_record is not None:
+                on_record(rec)
+            if bar is not None:
+                bar.set_postfix_str(f"{rec['world']} {rec['outcome']}", refresh=False)
+                bar.update(1)
+    finally:
+        if bar is not None:
+            bar.close()
+    by_key = {**done, **new}
+    records = []
+    listed: set[str] = set()
+    for r in runs:
+        if r.key in by_key and r.key not in listed:
+            records.append(by_key[r.key])
+            listed.add(r.key)
+    rows = summarize(records)
+    files = {"results": results}
+    files.update(write_summary(records, out, rows=rows))
+    return BatchResult(records, computed=len(new), skipped=len(runs) - len(pending), files=files, sets=sets, summary_rows=rows)

@@ -1,0 +1,264 @@
+"""What a batch runs: :class:`BatchSpec` (world sets x pairs x seeds, one plant, one
+configuration) and the picklable :class:`RunSpec` of each run, with the key that
+identifies it in ``results.jsonl``.
+
+What one run is: a world, a start/goal pair, a seed (lidar noise and estimate noise),
+a plant (``kinematic``: the NMPC's own model; ``quadrotor``: rotorpy rigid body at a fixed
+altitude; ``ground``: the kinematic model with z locked, see
+:class:`~pcmpc.sim.plants.GroundPlant`), a controller configuration (default: the shipped
+``configs/ground_robot.yaml``) and an optional high-level waypoint source (``planner="gap"``:
+:mod:`pcmpc.sim.local_planner`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import math
+import os
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Any, Mapping, Sequence
+
+from ...config import ControllerConfig, load_config
+from ..lidar import LidarConfig
+from ..local_planner import PlannerConfig
+from ..plants import PLANTS
+from .barn import BARN_GOAL_M, BARN_GOAL_RADIUS_M, BARN_START_M, BARN_START_YAW_RAD, BARN_TIME_LIMIT_S
+from .worldsets import StartGoal, WorldEntry, WorldSet, load_pairs_file, resolve_world_set, sample_start_goal_pairs
+
+__all__ = [
+    "PLANTS",
+    "OUTCOMES",
+    "PLANNERS",
+    "SCHEMA",
+    "RunSpec",
+    "BatchSpec",
+    "builtin_config_path",
+    "resolve_config",
+    "plan_runs",
+]
+
+#: what a record's ``outcome`` can be
+OUTCOMES = ("success", "collision", "stuck", "timeout", "error")
+#: high-level waypoint sources
+PLANNERS = ("none", "gap")
+#: version of the record layout; part of every run key
+SCHEMA = 1
+
+
+def builtin_config_path(name: str) -> Path:
+    """Path of a configuration shipped in ``pcmpc/configs/`` (``ground_robot`` ...)."""
+    stem = name[:-5] if name.endswith(".yaml") else name
+    p = Path(str(resources.files("pcmpc") / "configs" / f"{stem}.yaml"))
+    if not p.is_file():
+        raise ValueError(f"no built-in configuration {name!r} (looked for {p})")
+    return p
+
+
+def resolve_config(config: Any):
+    """(ControllerConfig, label) from a ControllerConfig, a mapping, a YAML path, a built-in
+    name (``ground_robot``), ``"paper"`` (the defaults) or None (``ground_robot``)."""
+    if isinstance(config, ControllerConfig):
+        return config, "custom"
+    if isinstance(config, Mapping):
+        return ControllerConfig.from_dict(dict(config)), "custom"
+    if config is None:
+        config = "ground_robot"
+    text = str(config)
+    if text == "paper":
+        return ControllerConfig(), "paper"
+    p = Path(text)
+    if p.is_file():
+        return load_config(p), p.stem
+    if p.suffix in (".yaml", ".yml") or os.sep in text:
+        raise ValueError(f"config file {text!r} not found")
+    return load_config(builtin_config_path(text)), Path(text).stem
+
+
+def _canonical(obj: Any) -> str:
+    return json.dumps(obj, sort_keys=True, separators=(",", ":"), default=str)
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """Everything one run needs, picklable and JSON-able (``asdict``). ``key`` identifies it
+    in ``results.jsonl``."""
+
+    set_name: str
+    world: WorldEntry
+    pair: StartGoal
+    seed: int
+    plant: str
+    config: dict  # ControllerConfig.to_dict()
+    config_name: str
+    duration_s: float
+    goal_tolerance_m: float
+    body_radius_m: float
+    lidar: dict  # LidarConfig fields
+    planner: dict | None  # PlannerConfig fields, or None for the plain goal
+    stuck_window_s: float = 8.0
+    world_digest: str = ""
+
+    @property
+    def settings_hash(self) -> str:
+        """Hash of everything but the world, pair and seed: the controller configuration,
+        the run settings, the lidar, the plant and the planner."""
+        payload = {
+            "config": self.config,
+            "duration_s": self.duration_s,
+            "goal_tolerance_m": self.goal_tolerance_m,
+            "body_radius_m": self.body_radius_m,
+            "lidar": self.lidar,
+            "planner": self.planner,
+            "stuck_window_s": self.stuck_window_s,
+            "schema": SCHEMA,
+        }
+        return hashlib.sha1(_canonical(payload).encode()).hexdigest()[:12]
+
+    @property
+    def key(self) -> str:
+        return (
+            f"{self.world.name}@{self.world_digest}|{self.pair.label}~{self.pair.digest}|seed={self.seed}"
+            f"|{self.plant}|{self.settings_hash}"
+        )
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any]) -> "RunSpec":
+        d = dict(d)
+        d["world"] = WorldEntry(**d["world"])
+        pair = dict(d["pair"])
+        pair["start_m"] = tuple(pair["start_m"])
+        pair["goal_m"] = tuple(pair["goal_m"])
+        d["pair"] = StartGoal(**pair)
+        return cls(**d)
+
+
+@dataclass
+class BatchSpec:
+    """A batch: world sets x pairs x seeds, on one plant with one configuration.
+
+    worlds: world-set arguments (:mod:`.worldsets`). barn_dir: folder for ``barn:``
+    (default :func:`default_barn_dir`). pairs_file: YAML pairs (:func:`load_pairs_file`)
+    for non-BARN worlds; otherwise ``num_pairs`` are sampled with ``pair_seed``,
+    ``min_clearance_m`` (default d_s + 0.1 m), ``min_separation_m`` and connected at
+    d_s + 0.02 m (just above the distance the solver imposes). seeds: lidar / estimate
+    noise seeds. plant: kinematic | quadrotor | ground.
+    config: path, built-in name, mapping or ControllerConfig (default ``ground_robot``).
+    time_budget_s: overrides the solver's time budget (e.g. 10 for runs that never depend
+    on the machine's speed). planner: "none" | "gap" (+ planner_options, PlannerConfig
+    fields; inflation defaults to d_s). duration_s: default 100 (BARN's limit).
+    goal_tolerance_m: default 1.0 for BARN worlds, 0.5 otherwise. body_radius_m: the
+    collision disc (default 0.33, the Jackal's circumscribed radius). altitude_m: z of
+    every start and goal. lidar: LidarConfig fields (default 360 beams, 10 m).
+    out_dir: results folder. workers: processes (default os.cpu_count()). scheduler: a Dask
+    scheduler address or a ``dask.distributed.Client``. retry_errors: rerun records whose
+    outcome is "error".
+    """
+
+    worlds: Sequence[str]
+    out_dir: str | Path = "out/bench-worlds"
+    barn_dir: str | Path | None = None
+    pairs_file: str | Path | None = None
+    num_pairs: int = 20
+    pair_seed: int = 0
+    min_clearance_m: float | None = None
+    min_separation_m: float = 3.0
+    seeds: Sequence[int] = (0,)
+    plant: str = "ground"
+    config: Any = None
+    time_budget_s: float | None = None
+    planner: str = "none"
+    planner_options: Mapping[str, Any] = field(default_factory=dict)
+    duration_s: float = BARN_TIME_LIMIT_S
+    goal_tolerance_m: float | None = None
+    body_radius_m: float = 0.33
+    altitude_m: float = 0.3
+    stuck_window_s: float = 8.0
+    lidar: Mapping[str, Any] = field(default_factory=dict)
+    workers: int | None = None
+    scheduler: Any = None
+    retry_errors: bool = False
+
+    def validate(self) -> None:
+        if self.plant not in PLANTS:
+            raise ValueError(f"plant must be one of {', '.join(PLANTS)}, got {self.plant!r}")
+        if self.planner not in PLANNERS:
+            raise ValueError(f"planner must be one of {', '.join(PLANNERS)}, got {self.planner!r}")
+        if not list(self.worlds):
+            raise ValueError("give at least one world set")
+        if not list(self.seeds):
+            raise ValueError("give at least one seed")
+        for name in ("duration_s", "body_radius_m", "min_separation_m"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise ValueError(f"{name} must be > 0, got {v!r}")
+        if self.num_pairs < 1:
+            raise ValueError(f"num_pairs must be >= 1, got {self.num_pairs}")
+        if self.workers is not None and self.workers < 1:
+            raise ValueError(f"workers must be >= 1, got {self.workers}")
+        if self.time_budget_s is not None and not self.time_budget_s > 0:
+            raise ValueError(f"time_budget_s must be > 0, got {self.time_budget_s}")
+
+
+def _controller_config(spec: BatchSpec):
+    cfg, label = resolve_config(spec.config)
+    if spec.time_budget_s is not None:
+        cfg = cfg.replace(solver=dataclasses.replace(cfg.solver, time_budget_s=float(spec.time_budget_s)))
+        label = f"{label}+budget{spec.time_budget_s:g}"
+    return cfg, label
+
+
+def plan_runs(spec: BatchSpec) -> tuple[list[RunSpec], list[WorldSet]]:
+    """Resolve the world sets and pairs into the ordered list of RunSpecs (the parent's work,
+    no simulation)."""
+    spec.validate()
+    cfg, label = _controller_config(spec)
+    cfg_dict = cfg.to_dict()
+    d_s = cfg.safety.distance_m
+    lidar_dict = dataclasses.asdict(LidarConfig(**dict(spec.lidar)))
+    planner_dict = None
+    if spec.planner == "gap":
+        opts = {"inflation_m": d_s, "cruise_speed_mps": 0.8, "goal_radius_m": 1.0}
+        opts.update(dict(spec.planner_options))
+        planner_dict = dataclasses.asdict(PlannerConfig(**opts))
+    pairs_by_world = load_pairs_file(spec.pairs_file) if spec.pairs_file else {}
+    min_clear = spec.min_clearance_m if spec.min_clearance_m is not None else d_s + 0.10
+    sets = [resolve_world_set(w, spec.barn_dir) for w in spec.worlds]
+    runs: list[RunSpec] = []
+    for ws in sets:
+        for entry in ws.worlds:
+            if entry.kind == "barn":
+                pairs = [StartGoal(BARN_START_M, BARN_GOAL_M, BARN_START_YAW_RAD, "barn")]
+                tol = spec.goal_tolerance_m if spec.goal_tolerance_m is not None else BARN_GOAL_RADIUS_M
+            else:
+                tol = spec.goal_tolerance_m if spec.goal_tolerance_m is not None else 0.5
+                named = pairs_by_world.get(entry.name) or pairs_by_world.get(Path(entry.path).name)
+                if named is not None:
+                    pairs = named
+                else:
+                    world = entry.load()
+                    pairs = sample_start_goal_pairs(
+                        world, spec.num_pairs, seed=spec.pair_seed, min_clearance_m=min_clear,
+                        min_separation_m=spec.min_separation_m, connect_clearance_m=d_s + 0.02,
+                        height_m=spec.altitude_m,
+                    )
+            digest = entry.digest
+            for pair in pairs:
+                pair = pair.with_altitude(spec.altitude_m)
+                for seed in spec.seeds:
+                    runs.append(
+                        RunSpec(
+                            set_name=ws.name, world=entry, pair=pair, seed=int(seed), plant=spec.plant,
+                            config=cfg_dict, config_name=label, duration_s=float(spec.duration_s),
+                            goal_tolerance_m=float(tol), body_radius_m=float(spec.body_radius_m),
+                            lidar=lidar_dict, planner=planner_dict, stuck_window_s=float(spec.stuck_window_s),
+                            world_digest=digest,
+                        )
+                    )
+    return runs, sets
