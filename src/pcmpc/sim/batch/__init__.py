@@ -29,6 +29,9 @@ there, and a line cut by a kill is dropped and recomputed), ``summary.csv`` /
 ``worlds.csv`` (one row per world), and for BARN sets the difficulty-metric analysis in
 ``summary.md``. The figures are in :mod:`pcmpc.plots` (``plot_success_vs_metrics``,
 ``plot_record_trajectory``), the command line in :mod:`pcmpc.cli.bench_worlds`.
+
+The simulation modules (the worlds pull scipy.spatial) are imported inside the functions
+that use them, so that importing this package (``pcmpc --help`` does) stays fast.
 """
 
 from .barn import (

@@ -20,8 +20,6 @@ from typing import TYPE_CHECKING, Any, Sequence
 
 import numpy as np
 
-from ..worlds import World, load_barn_grid, load_map_server_yaml, world_from_barn_grid
-
 if TYPE_CHECKING:
     from .worldsets import StartGoal, WorldEntry
 
@@ -105,6 +103,8 @@ def barn_world(grid: Any, *, containment: bool = True, source: str = "<barn grid
     """A BARN world: the grid's cylinders (:func:`~pcmpc.sim.worlds.world_from_barn_grid`) plus, by default,
     the containment wall (:func:`barn_containment_circles`). ``grid``: a path to
     ``grid_i.npy`` or the array."""
+    from ..worlds import World, load_barn_grid, world_from_barn_grid
+
     if isinstance(grid, (str, Path)):
         w = load_barn_grid(grid)
         source = str(grid)
@@ -166,6 +166,8 @@ def barn_map_offset_cells(map_yaml: str | Path, grid: Any) -> dict[str, Any]:
     occupied map cells against the grid + containment of the Gazebo world that matches best
     (count of cells in common), and the match at (0, 0). Used to check and document the
     map files' one-cell offset in y (tests/test_batch.py, docs/results_worlds.md)."""
+    from ..worlds import load_map_server_yaml
+
     g = load_map_server_yaml(map_yaml).grid
     occ = g.occupied
     res = g.resolution_m

@@ -22,12 +22,6 @@ from typing import Any, Callable, Iterable, Mapping
 import numpy as np
 
 from ...config import ControllerConfig
-from ...controller import BackupController
-from ..lidar import Lidar, LidarConfig
-from ..local_planner import GapSubgoalPlanner, PlannerConfig, ScanRecorder
-from ..metrics import run_metrics
-from ..plants import make_plant
-from ..runner import RunConfig, Termination, run_closed_loop
 from .barn import BARN_TIME_LIMIT_S, barn_run_reference, barn_score
 from .specs import SCHEMA, BatchSpec, RunSpec, plan_runs
 from .store import RESULTS_FILE, append_record, finished_records
@@ -56,6 +50,12 @@ _METRIC_FIELDS = (
 
 def _build_and_run(spec: RunSpec):
     """(RunLog, planner or None) of one run."""
+    from ...controller import BackupController
+    from ..lidar import Lidar, LidarConfig
+    from ..local_planner import GapSubgoalPlanner, PlannerConfig, ScanRecorder
+    from ..plants import make_plant
+    from ..runner import RunConfig, run_closed_loop
+
     cfg = ControllerConfig.from_dict(spec.config)
     world = load_world_entry(spec.world.path, spec.world.kind)
     lidar_cfg = LidarConfig(**spec.lidar)
@@ -104,6 +104,9 @@ def code_digest() -> str:
 def execute_run(spec: RunSpec | Mapping[str, Any]) -> dict[str, Any]:
     """Run one :class:`RunSpec` (or its dict) and return its JSON record. Never raises for a
     failing run: an exception becomes ``outcome: "error"`` with its message."""
+    from ..metrics import run_metrics
+    from ..runner import Termination
+
     if not isinstance(spec, RunSpec):
         spec = RunSpec.from_dict(spec)
     t0 = time.perf_counter()

@@ -23,9 +23,6 @@ from pathlib import Path
 from typing import Any, Mapping, Sequence
 
 from ...config import ControllerConfig, load_config
-from ..lidar import LidarConfig
-from ..local_planner import PlannerConfig
-from ..plants import PLANTS
 from .barn import BARN_GOAL_M, BARN_GOAL_RADIUS_M, BARN_START_M, BARN_START_YAW_RAD, BARN_TIME_LIMIT_S
 from .worldsets import StartGoal, WorldEntry, WorldSet, load_pairs_file, resolve_world_set, sample_start_goal_pairs
 
@@ -41,6 +38,8 @@ __all__ = [
     "plan_runs",
 ]
 
+#: plant names (:func:`pcmpc.sim.plants.make_plant`)
+PLANTS = ("kinematic", "quadrotor", "ground")
 #: what a record's ``outcome`` can be
 OUTCOMES = ("success", "collision", "stuck", "timeout", "error")
 #: high-level waypoint sources
@@ -217,6 +216,9 @@ def _controller_config(spec: BatchSpec):
 def plan_runs(spec: BatchSpec) -> tuple[list[RunSpec], list[WorldSet]]:
     """Resolve the world sets and pairs into the ordered list of RunSpecs (the parent's work,
     no simulation)."""
+    from ..lidar import LidarConfig
+    from ..local_planner import PlannerConfig
+
     spec.validate()
     cfg, label = _controller_config(spec)
     cfg_dict = cfg.to_dict()

@@ -35,7 +35,6 @@ import numpy as np
 import yaml
 
 from ..._checks import read_yaml
-from ..worlds import WorldFileWarning, load_world
 from .barn import barn_world, default_barn_dir
 
 __all__ = [
@@ -108,6 +107,8 @@ def load_world_entry(path: str, kind: str):
     """Load (and cache per process) a world: BARN grids get the containment wall."""
     key = (str(path), kind)
     if key not in _WORLD_CACHE:
+        from ..worlds import WorldFileWarning, load_world
+
         if kind == "barn":
             w = barn_world(path)
         elif kind == "sdf":
