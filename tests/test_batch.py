@@ -22,7 +22,6 @@ from pcmpc.config import load_config
 from pcmpc.sim import batch
 from pcmpc.sim.batch import (
     BatchSpec,
-    GroundPlant,
     barn_containment_circles,
     barn_optimal_time_s,
     barn_reference_path_m,
@@ -34,7 +33,8 @@ from pcmpc.sim.batch import (
     sample_start_goal_pairs,
 )
 from pcmpc.sim.local_planner import GapSubgoalPlanner, PlannerConfig, ScanRecorder, cost_to_go
-from pcmpc.sim.world import world_from_obstacles
+from pcmpc.sim.plants import GroundPlant
+from pcmpc.sim.worlds import world_from_obstacles
 
 SHARED = Path(__file__).resolve().parents[1].parent / "shared" / "data"
 
@@ -133,7 +133,7 @@ def test_reference_path_length_and_optimal_time_on_a_hand_made_path():
 
 
 def test_barn_containment_is_the_gazebo_worlds_wall():
-    from pcmpc.sim.world import load_sdf_world
+    from pcmpc.sim.worlds import load_sdf_world
 
     w = load_sdf_world(shared("barn/world_files/world_250.world"))
     below = w.circles[w.circles[:, 1] < 5.1]  # everything under the obstacle field
@@ -262,7 +262,7 @@ def test_rerun_skips_finished_runs_and_survives_a_cut_line(tiny, monkeypatch):
     def boom(spec):
         raise AssertionError("recomputed a finished run")
 
-    monkeypatch.setattr(batch, "execute_run", boom)
+    monkeypatch.setattr(batch.execute, "execute_run", boom)  # where run_batch looks it up
     again = run_batch(_spec(tiny, out), progress=False)
     assert again.computed == 0 and again.skipped == 2
     assert _strip(again.records) == _strip(first.records)
