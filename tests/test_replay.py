@@ -337,7 +337,7 @@ def test_cli_options_are_validated(tmp_path, capsys):
 
 @needs_rosbags
 def test_scan_conversion_matches_the_core(bags):
-    """The bag path converts scans like the nodes (pcmpc.ros.common), i.e. like LaserScan."""
+    """The bag path converts scans like the nodes (pcmpc.ros.messages), i.e. like LaserScan."""
     fr = next(iter(read_bag(bags["ros2"])))
     f32 = lambda x: float(np.float32(x))  # noqa: E731 - the message's angle fields are float32
     ref = LaserScan(cylinder_ranges(robot_position(0.05)).astype(float), f32(-math.pi), f32(INC), f32(0.1),

@@ -8,7 +8,8 @@ Subscribes sensor_msgs/LaserScan (``scan_topic``), sensor_msgs/PointCloud2
 geometry_msgs/PoseStamped (``goal_topic``); publishes geometry_msgs/TwistStamped
 (``cmd_topic``), nav_msgs/Path (``path_topic``) and diagnostic_msgs/DiagnosticArray
 (``diagnostics_topic``) on a timer at ``rate_hz``. Every decision (conversion,
-staleness, validation, the hover command) is made by :mod:`pcmpc.ros.common`.
+staleness, validation, the hover command) is made by :mod:`pcmpc.ros.loop`,
+:mod:`pcmpc.ros.params` and :mod:`pcmpc.ros.messages`.
 Parameters are read once at start-up; an invalid one is logged naming it and the node
 exits with status 2. See docs/ros.md.
 """
@@ -18,15 +19,9 @@ from __future__ import annotations
 import sys
 from typing import Any, Sequence
 
-from .common import (
-    ControlLoop,
-    LogEntry,
-    ParameterError,
-    TickResult,
-    parameter_specs,
-    parse_parameters,
-    yaw_quaternion,
-)
+from .loop import ControlLoop, LogEntry, TickResult, dispatch_logs, guarded_input
+from .messages import OutputTypes, publish_tick, zero_command
+from .params import ParameterError, parameter_specs, parse_parameters
 
 __all__ = ["NODE_NAME", "main", "make_node"]
 
@@ -65,88 +60,39 @@ def make_node(node_name: str = NODE_NAME, **node_kwargs: Any):
             p = parsed.node
             if p.warmup:
                 self.get_logger().info(f"warm-up solve took {self.loop.warmup():.2f} s")
-            if p.scan_topic:
-                self.create_subscription(LaserScan, p.scan_topic, self._wrap(self.loop.on_scan),
-                                         qos_profile_sensor_data)
-            if p.pointcloud_topic:
-                self.create_subscription(PointCloud2, p.pointcloud_topic, self._wrap(self.loop.on_pointcloud),
-                                         qos_profile_sensor_data)
-            self.create_subscription(Odometry, p.odom_topic, self._wrap(self.loop.on_odometry),
-                                     qos_profile_sensor_data)
-            self.create_subscription(PoseStamped, p.goal_topic, self._wrap(self.loop.on_goal), QoSProfile(depth=10))
+            qos = {"scan": qos_profile_sensor_data, "pointcloud": qos_profile_sensor_data,
+                   "odom": qos_profile_sensor_data, "goal": QoSProfile(depth=10)}
+            msg_types = {"scan": LaserScan, "pointcloud": PointCloud2, "odom": Odometry, "goal": PoseStamped}
+            for kind, topic, handler in self.loop.inputs():
+                self.create_subscription(msg_types[kind], topic,
+                                         guarded_input(handler, self._now_s, self._log, self.get_logger().error),
+                                         qos[kind])
+            self._types = OutputTypes(TwistStamped, Path, PoseStamped, DiagnosticArray, DiagnosticStatus, KeyValue,
+                                      level=lambda level: bytes([level]))
             self._cmd_pub = self.create_publisher(TwistStamped, p.cmd_topic, 10)
             self._path_pub = self.create_publisher(Path, p.path_topic, 10)
             self._diag_pub = self.create_publisher(DiagnosticArray, p.diagnostics_topic, 10)
             self.create_timer(p.period_s, self._tick)
-            inputs = ", ".join(t for t in (p.scan_topic, p.pointcloud_topic, p.odom_topic, p.goal_topic) if t)
-            self.get_logger().info(
-                f"pcmpc backup controller at {p.rate_hz:g} Hz, d_s {parsed.controller.safety.distance_m:g} m, "
-                f"N {parsed.controller.horizon_steps}; inputs {inputs}; command on {p.cmd_topic} ({p.command_frame})")
+            self.get_logger().info(self.loop.startup_message())
 
         def _now_s(self) -> float:
             return self.get_clock().now().nanoseconds * 1e-9
 
         def _log(self, entries: list[LogEntry]) -> None:
-            # One call site per severity: rclpy refuses a severity change at one call site.
             logger = self.get_logger()
-            for e in entries:
-                if e.level == "error":
-                    logger.error(e.message)
-                elif e.level == "warn":
-                    logger.warning(e.message)
-                elif e.level == "debug":
-                    logger.debug(e.message)
-                else:
-                    logger.info(e.message)
-
-        def _wrap(self, handler):
-            def callback(msg) -> None:
-                try:
-                    self._log(handler(msg, self._now_s()))
-                except Exception as exc:  # noqa: BLE001 - a callback must never take the node down
-                    self.get_logger().error(f"input callback failed: {type(exc).__name__}: {exc}")
-            return callback
+            dispatch_logs(entries, debug=logger.debug, info=logger.info, warn=logger.warning, error=logger.error)
 
         def _tick(self) -> None:
             try:
-                self._tick_impl()
+                now = self.get_clock().now()
+                res: TickResult = self.loop.tick(now.nanoseconds * 1e-9)
+                self._log(res.logs)
+                publish_tick(res, now.to_msg(), self._types, self.get_fully_qualified_name(),
+                             self._cmd_pub, self._path_pub, self._diag_pub)
             except Exception as exc:  # noqa: BLE001 - keep ticking; the next tick hovers or recovers
                 self.get_logger().error(f"tick failed: {type(exc).__name__}: {exc}; sending zero velocity")
                 self.loop.controller.reset()
-                cmd = TwistStamped()
-                cmd.header.stamp = self.get_clock().now().to_msg()
-                self._cmd_pub.publish(cmd)
-
-        def _tick_impl(self) -> None:
-            now = self.get_clock().now()
-            res: TickResult = self.loop.tick(now.nanoseconds * 1e-9)
-            self._log(res.logs)
-            stamp = now.to_msg()
-            cmd = TwistStamped()
-            cmd.header.stamp = stamp
-            cmd.header.frame_id = res.command_frame_id
-            cmd.twist.linear.x, cmd.twist.linear.y, cmd.twist.linear.z = (float(x) for x in res.command_mps)
-            self._cmd_pub.publish(cmd)
-            path = Path()
-            path.header.stamp = stamp
-            path.header.frame_id = res.path_frame_id
-            qx, qy, qz, qw = yaw_quaternion(res.path_yaw_rad)
-            for row in res.path_m:
-                pose = PoseStamped()
-                pose.header = path.header
-                pose.pose.position.x, pose.pose.position.y, pose.pose.position.z = (float(x) for x in row)
-                pose.pose.orientation.x, pose.pose.orientation.y = qx, qy
-                pose.pose.orientation.z, pose.pose.orientation.w = qz, qw
-                path.poses.append(pose)
-            self._path_pub.publish(path)
-            d = res.diagnostic
-            status = DiagnosticStatus(level=bytes([d.level]), name=d.name, message=d.message,
-                                      hardware_id=self.get_fully_qualified_name(),
-                                      values=[KeyValue(key=k, value=v) for k, v in d.values.items()])
-            arr = DiagnosticArray()
-            arr.header.stamp = stamp
-            arr.status = [status]
-            self._diag_pub.publish(arr)
+                self._cmd_pub.publish(zero_command(self._types, self.get_clock().now().to_msg()))
 
     return BackupControllerNode()
 

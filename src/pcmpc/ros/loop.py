@@ -1,0 +1,447 @@
+"""The ROS-free control loop of the pcmpc nodes: staleness, hover, throttled logs, diagnostics.
+
+:class:`ControlLoop` keeps the latest input of each stream and turns it into one
+command per tick; the node files only deliver messages to it and publish what
+:meth:`ControlLoop.tick` returns. Imports no ROS package.
+
+    ControlLoop(parsed).on_scan / on_pointcloud / on_odometry / on_goal(msg, now_s) -> [LogEntry]
+    ControlLoop.tick(now_s) -> TickResult       # command, path, diagnostics, log entries
+    ControlLoop.inputs() -> [(kind, topic, handler)], ControlLoop.startup_message()
+    LogThrottle, LogEntry, Diagnostic, TickResult, DIAG_OK / WARN / ERROR / STALE
+    dispatch_logs(entries, debug=, info=, warn=, error=), guarded_input(...)
+
+The controller's local frame is the body frame yawed only (x forward, y left, z up);
+roll and pitch are ignored, as for any 2D-lidar avoidance. The command is world-aligned
+(MAVROS ``setpoint_velocity/cmd_vel``) or, with ``command_frame: body``, in that local
+frame.
+
+Time. ``now_s`` is the node's clock (ROS time: wall or /clock). A message is stale when
+it was *received* more than ``stale_timeout_s`` ago or, with ``check_header_stamps``,
+when its header stamp differs from now by more than that. Stale, missing or rejected
+input gives the zero-velocity (hover) command, never motion computed from old data.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+from dataclasses import dataclass, field
+from typing import Any, Callable
+
+import numpy as np
+
+from ..controller import BackupController
+from .messages import (
+    GoalState,
+    InputError,
+    OdometryState,
+    SensorMount,
+    goal_from_pose,
+    odometry_from_msg,
+    points_from_pointcloud2,
+    read_header,
+    scan_from_msg,
+)
+from .params import ParsedParameters
+
+__all__ = [
+    "LogEntry",
+    "LogThrottle",
+    "Diagnostic",
+    "TickResult",
+    "ControlLoop",
+    "dispatch_logs",
+    "guarded_input",
+    "DIAG_OK",
+    "DIAG_WARN",
+    "DIAG_ERROR",
+    "DIAG_STALE",
+]
+
+# diagnostic_msgs/DiagnosticStatus levels
+DIAG_OK, DIAG_WARN, DIAG_ERROR, DIAG_STALE = 0, 1, 2, 3
+
+
+@dataclass(frozen=True)
+class LogEntry:
+    """A line the node should log: level is 'debug', 'info', 'warn' or 'error'."""
+
+    level: str
+    message: str
+
+
+class LogThrottle:
+    """At most one entry per key per ``period_s`` (the first one always passes)."""
+
+    def __init__(self, period_s: float):
+        self.period_s = float(period_s)
+        self._last: dict[str, float] = {}
+
+    def allow(self, key: str, now_s: float) -> bool:
+        last = self._last.get(key)
+        if last is not None and now_s - last < self.period_s and now_s >= last:
+            return False
+        self._last[key] = now_s
+        return True
+
+    def forget(self, key: str) -> None:
+        self._last.pop(key, None)
+
+
+@dataclass(frozen=True)
+class Diagnostic:
+    """One diagnostic_msgs/DiagnosticStatus: level (DIAG_*), name, message, key/values."""
+
+    level: int
+    name: str
+    message: str
+    values: dict[str, str]
+
+
+@dataclass(frozen=True)
+class TickResult:
+    """What one control period publishes.
+
+    command_mps (3,): the velocity to send, in ``command_frame_id`` (world-aligned unless
+    command_frame is body); velocity_world_mps / velocity_body_mps (3,) both forms.
+    hover: True when the zero command is sent because input is missing, stale or refused,
+    or the controller raised (``reason`` says why). Otherwise the command is the
+    controller's, whatever its status: the CommandStatus value ('optimal',
+    'safe_suboptimal', 'recovery', 'fallback' = the configured brake / hover, with the
+    controller's reason in ``reason``); status is 'hover' for the node's own hover. path_m (K, 3): predicted positions, world frame
+    (empty on hover); path_yaw_rad: orientation given to the path poses. frame ids for the
+    command and the path. diagnostic; logs: throttled entries to log now.
+    """
+
+    command_mps: np.ndarray
+    velocity_world_mps: np.ndarray
+    velocity_body_mps: np.ndarray
+    command_frame_id: str
+    hover: bool
+    reason: str
+    status: str
+    path_m: np.ndarray
+    path_frame_id: str
+    path_yaw_rad: float
+    diagnostic: Diagnostic
+    logs: list[LogEntry] = field(default_factory=list)
+
+
+@dataclass
+class _Slot:
+    """Latest message of one input stream."""
+
+    value: Any = None
+    error: str | None = None
+    receipt_s: float | None = None
+    stamp_s: float | None = None
+    frame_id: str = ""
+    received: int = 0
+    rejected: int = 0
+
+
+# ---------------------------------------------------------------------------------------
+# The control loop
+# ---------------------------------------------------------------------------------------
+
+
+class ControlLoop:
+    """Latest inputs -> one command per tick. Thread-safe (rospy runs callbacks and timers
+    on separate threads); all ROS-free.
+
+    >>> from pcmpc.ros.params import parse_parameters
+    >>> loop = ControlLoop(parse_parameters({}))
+    >>> res = loop.tick(0.0)   # nothing received yet
+    >>> res.hover, res.command_mps.tolist()
+    (True, [0.0, 0.0, 0.0])
+    """
+
+    DIAG_NAME = "pcmpc: backup controller"
+
+    def __init__(self, parsed: ParsedParameters, controller: BackupController | None = None):
+        self.params = parsed.node
+        self.config = parsed.controller
+        self.controller = controller if controller is not None else BackupController(self.config)
+        self.mount = SensorMount(self.params.sensor_x_m, self.params.sensor_y_m, self.params.sensor_yaw_rad)
+        self.throttle = LogThrottle(self.params.log_throttle_s)
+        self._lock = threading.Lock()
+        self._scan = _Slot()
+        self._cloud = _Slot()
+        self._odom = _Slot()
+        self._goal = _Slot()
+        self._pending: list[LogEntry] = []
+        self._bad: set[str] = set()  # streams whose last message was refused (for the recovery note)
+        self.ticks = 0
+        self.hover_ticks = 0
+
+    # -- inputs ---------------------------------------------------------------------------
+
+    def inputs(self) -> list[tuple[str, str, Callable[[Any, float], list[LogEntry]]]]:
+        """(kind, topic, handler) of every enabled input, in the order the nodes subscribe:
+        'scan' and 'pointcloud' when their topics are set, then 'odom' and 'goal'."""
+        p = self.params
+        out: list[tuple[str, str, Callable[[Any, float], list[LogEntry]]]] = []
+        if p.scan_topic:
+            out.append(("scan", p.scan_topic, self.on_scan))
+        if p.pointcloud_topic:
+            out.append(("pointcloud", p.pointcloud_topic, self.on_pointcloud))
+        out.append(("odom", p.odom_topic, self.on_odometry))
+        out.append(("goal", p.goal_topic, self.on_goal))
+        return out
+
+    def startup_message(self) -> str:
+        """The line a node logs once it runs: rate, d_s, horizon, topics."""
+        p = self.params
+        inputs = ", ".join(t for t in (p.scan_topic, p.pointcloud_topic, p.odom_topic, p.goal_topic) if t)
+        return (f"pcmpc backup controller at {p.rate_hz:g} Hz, d_s {self.config.safety.distance_m:g} m, "
+                f"N {self.config.horizon_steps}; inputs {inputs}; command on {p.cmd_topic} ({p.command_frame})")
+
+    def warmup(self) -> float:
+        """Solve one small problem (compiles the kernels on a cold cache); returns seconds."""
+        import time
+
+        t0 = time.perf_counter()
+        self.controller.step(velocity_mps=[0.0, 0.0, 0.0], waypoint=[1.0, 0.0, 0.0],
+                             cloud=np.array([[2.0, 0.5], [2.0, -0.5]]), position_m=[0.0, 0.0, 0.0])
+        self.controller.reset()
+        return time.perf_counter() - t0
+
+    def _store(self, slot: _Slot, key: str, label: str, topic: str, now_s: float, parse) -> list[LogEntry]:
+        logs: list[LogEntry] = []
+        with self._lock:
+            slot.received += 1
+            slot.receipt_s = float(now_s)
+            try:
+                value, stamp_s, frame_id = parse()
+            except InputError as exc:
+                slot.value, slot.error, slot.stamp_s = None, str(exc), None
+                slot.rejected += 1
+                self._bad.add(key)
+                if self.throttle.allow(f"{key}.rejected", now_s):
+                    logs.append(LogEntry("error", f"{label} on '{topic}' refused ({slot.rejected} so far): {exc}; "
+                                                  f"sending the hover command"))
+                return logs
+            slot.value, slot.error, slot.stamp_s, slot.frame_id = value, None, stamp_s, frame_id
+            if key in self._bad:
+                self._bad.discard(key)
+                self.throttle.forget(f"{key}.rejected")
+                logs.append(LogEntry("info", f"{label} on '{topic}' valid again"))
+        return logs
+
+    def on_scan(self, msg: Any, now_s: float) -> list[LogEntry]:
+        """A sensor_msgs/LaserScan arrived (at node time now_s)."""
+        def parse():
+            scan = scan_from_msg(msg, self.params.scan_max_nan_fraction)
+            stamp, frame_id = read_header(msg, "scan")
+            return self.mount.to_body(scan.to_points()), stamp, frame_id
+        return self._store(self._scan, "scan", "scan", self.params.scan_topic, now_s, parse)
+
+    def on_pointcloud(self, msg: Any, now_s: float) -> list[LogEntry]:
+        """A sensor_msgs/PointCloud2 arrived."""
+        def parse():
+            pts = points_from_pointcloud2(msg, self.params.pointcloud_z_min_m, self.params.pointcloud_z_max_m)
+            stamp, frame_id = read_header(msg, "pointcloud")
+            return self.mount.to_body(pts), stamp, frame_id
+        return self._store(self._cloud, "pointcloud", "point cloud", self.params.pointcloud_topic, now_s, parse)
+
+    def on_odometry(self, msg: Any, now_s: float) -> list[LogEntry]:
+        """A nav_msgs/Odometry arrived."""
+        def parse():
+            odom = odometry_from_msg(msg)
+            world = self.params.world_frame
+            if world and odom.frame_id and odom.frame_id != world:
+                raise InputError(f"odometry is in frame '{odom.frame_id}' but world_frame is '{world}'")
+            return odom, odom.stamp_s, odom.frame_id
+        return self._store(self._odom, "odom", "odometry", self.params.odom_topic, now_s, parse)
+
+    def on_goal(self, msg: Any, now_s: float) -> list[LogEntry]:
+        """A geometry_msgs/PoseStamped goal arrived (kept until the next one)."""
+        def parse():
+            goal = goal_from_pose(msg)
+            return goal, goal.stamp_s, goal.frame_id
+        previous = self._goal.value
+        logs = self._store(self._goal, "goal", "goal", self.params.goal_topic, now_s, parse)
+        goal = self._goal.value
+        if goal is not None and (previous is None or previous.frame_id != goal.frame_id
+                                 or not np.array_equal(previous.position_m, goal.position_m)):
+            g = goal.position_m
+            logs.append(LogEntry("info", f"new goal ({g[0]:.2f}, {g[1]:.2f}, {g[2]:.2f}) in '{goal.frame_id}'"))
+        return logs
+
+    # -- the tick -------------------------------------------------------------------------
+
+    def _problem(self, slot: _Slot, key: str, label: str, topic: str, now_s: float) -> tuple[int, str] | None:
+        """None if the stream is usable now, else (diagnostic level, reason)."""
+        timeout = self.params.stale_timeout_s
+        if slot.received == 0:
+            return DIAG_STALE, f"waiting for {label} on '{topic}'"
+        if slot.error is not None:
+            return DIAG_ERROR, f"{label} refused: {slot.error}"
+        age = now_s - slot.receipt_s
+        if age > timeout:
+            return DIAG_STALE, f"no {label} for {age:.2f} s (stale_timeout_s {timeout} s)"
+        if self.params.check_header_stamps and key != "goal":
+            stamp_age = now_s - slot.stamp_s
+            if abs(stamp_age) > timeout:
+                when = "old" if stamp_age > 0 else "in the future"
+                hint = " (stamp is 0: unset by the driver?)" if slot.stamp_s == 0.0 else ""
+                return DIAG_STALE, (f"{label} header stamp is {abs(stamp_age):.2f} s {when} (stale_timeout_s "
+                                    f"{timeout} s){hint}; clocks out of sync? see check_header_stamps")
+        return None
+
+    def _world_frame(self) -> str:
+        if self.params.world_frame:
+            return self.params.world_frame
+        return self._odom.frame_id or "odom"
+
+    def _hover(self, now_s: float, level: int, reason: str, key: str, logs: list[LogEntry],
+               values: dict[str, str] | None = None, status: str = "hover") -> TickResult:
+        self.controller.reset()  # next solve starts from rest: no stale warm start / last input
+        self.hover_ticks += 1
+        log_level = "warn" if level in (DIAG_STALE, DIAG_WARN) else "error"
+        if level == DIAG_ERROR and key in ("scan", "pointcloud", "odom", "goal"):
+            pass  # the refusal itself was logged when the message arrived
+        elif self.throttle.allow(f"hover.{key}", now_s):
+            logs.append(LogEntry(log_level, f"hovering: {reason}"))
+        zero = np.zeros(3)
+        vals = {"status": status, "reason": reason, "command_mps": "0 0 0"}
+        vals.update(values or {})
+        world = self._world_frame()
+        return TickResult(
+            command_mps=zero, velocity_world_mps=zero.copy(), velocity_body_mps=zero.copy(),
+            command_frame_id=world if self.params.command_frame == "world" else self._body_frame(),
+            hover=True, reason=reason, status=status, path_m=np.zeros((0, 3)), path_frame_id=world,
+            path_yaw_rad=0.0, diagnostic=Diagnostic(level, self.DIAG_NAME, f"hover: {reason}", vals), logs=logs,
+        )
+
+    def _body_frame(self) -> str:
+        if self.params.body_frame:
+            return self.params.body_frame
+        odom = self._odom.value
+        return (odom.child_frame_id if odom is not None and odom.child_frame_id else "base_link")
+
+    def tick(self, now_s: float) -> TickResult:
+        """One control period at node time ``now_s``: the command to publish, the predicted
+        path, the diagnostic, and what to log. Never raises for bad input."""
+        with self._lock:
+            self.ticks += 1
+            logs: list[LogEntry] = []
+            p = self.params
+            streams = [(self._odom, "odom", "odometry", p.odom_topic)]
+            if p.scan_topic:
+                streams.append((self._scan, "scan", "scan", p.scan_topic))
+            if p.pointcloud_topic:
+                streams.append((self._cloud, "pointcloud", "point cloud", p.pointcloud_topic))
+            for slot, key, label, topic in streams:
+                problem = self._problem(slot, key, label, topic, now_s)
+                if problem is not None:
+                    return self._hover(now_s, problem[0], problem[1], key, logs)
+            if self._goal.received == 0:
+                return self._hover(now_s, DIAG_OK, f"no goal yet on '{p.goal_topic}'", "nogoal", logs)
+            if self._goal.error is not None:
+                return self._hover(now_s, DIAG_ERROR, f"goal refused: {self._goal.error}", "goal", logs)
+            odom: OdometryState = self._odom.value
+            goal: GoalState = self._goal.value
+            world = self._world_frame()
+            if goal.frame_id and goal.frame_id != world:
+                return self._hover(now_s, DIAG_ERROR, f"goal is in frame '{goal.frame_id}', odometry / world in "
+                                                      f"'{world}': transform the goal first", "goalframe", logs)
+            parts = [slot.value for slot, key, _, _ in streams if key != "odom"]
+            cloud = np.concatenate(parts) if len(parts) > 1 else parts[0]
+            try:
+                cmd = self.controller.step(velocity_mps=odom.velocity_mps, waypoint=goal.position_m, cloud=cloud,
+                                           position_m=odom.position_m, yaw_rad=odom.yaw_rad)
+            except Exception as exc:  # noqa: BLE001 - the node must keep running and hover
+                return self._hover(now_s, DIAG_ERROR, f"controller error: {type(exc).__name__}: {exc}",
+                                   "controller", logs)
+            nearest = float(np.sqrt(np.min(np.sum(cloud * cloud, axis=1)))) if cloud.shape[0] else math.inf
+            solve = cmd.solve
+            values = {
+                "status": cmd.status.value,
+                "solver_status": getattr(solve.status, "value", str(solve.status)),
+                "solve_time_ms": f"{1e3 * solve.solve_time_s:.3f}",
+                "max_violation_m": f"{solve.max_violation_m:.4f}",
+                "inner_iterations": str(solve.inner_iterations),
+                "outer_iterations": str(solve.outer_iterations),
+                "cloud_points": str(int(cloud.shape[0])),
+                "nearest_point_m": f"{nearest:.3f}",
+                "safety_distance_m": f"{self.config.safety.distance_m:g}",
+                "odom_age_s": f"{now_s - self._odom.receipt_s:.3f}",
+            }
+            reason = str(getattr(cmd, "fallback_reason", "") or "")
+            if hasattr(cmd, "predicted_violation_m"):
+                values["predicted_violation_m"] = f"{cmd.predicted_violation_m:.4f}"
+            if reason:
+                values["reason"] = reason
+            v_world = np.asarray(cmd.velocity_mps, dtype=float)
+            v_body = np.asarray(cmd.velocity_local_mps, dtype=float)
+            command = v_world if p.command_frame == "world" else v_body
+            values["command_mps"] = " ".join(f"{x:.4f}" for x in command)
+            c, s = math.cos(odom.yaw_rad), math.sin(odom.yaw_rad)
+            Rz = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+            path = odom.position_m + np.asarray(cmd.predicted_positions_m) @ Rz.T
+            status_value = getattr(cmd.status, "value", str(cmd.status))
+            if status_value == "optimal":
+                level, message = DIAG_OK, "optimal"
+            elif status_value == "safe_suboptimal":
+                level, message = DIAG_OK, "safe (suboptimal)"
+            elif status_value == "recovery":
+                level, message = DIAG_WARN, f"recovery: {reason or 'inside the safety distance, moving out'}"
+            elif status_value == "fallback":
+                kind = getattr(getattr(self.config.safety, "fallback", None), "value", "stop")
+                level, message = DIAG_ERROR, f"fallback ({kind}): {reason or 'solver failed'}"
+            else:  # a status this node does not know yet
+                level, message = DIAG_WARN, f"{status_value}: {reason}"
+            if level != DIAG_OK and self.throttle.allow(f"status.{status_value}", now_s):
+                logs.append(LogEntry("warn" if level == DIAG_WARN else "error", f"controller {message}"))
+            speed = float(np.linalg.norm(v_world))
+            diag = Diagnostic(level, self.DIAG_NAME, f"{message}: {speed:.2f} m/s, nearest point {nearest:.2f} m",
+                              values)
+            return TickResult(
+                command_mps=command.copy(), velocity_world_mps=v_world.copy(), velocity_body_mps=v_body.copy(),
+                command_frame_id=world if p.command_frame == "world" else self._body_frame(),
+                hover=False, reason=reason, status=status_value, path_m=path, path_frame_id=world,
+                path_yaw_rad=odom.yaw_rad, diagnostic=diag, logs=logs,
+            )
+
+    def stats(self) -> dict[str, int]:
+        """Counters: ticks, hover ticks, messages received / refused per stream."""
+        with self._lock:
+            out = {"ticks": self.ticks, "hover_ticks": self.hover_ticks}
+            for key, slot in (("scan", self._scan), ("pointcloud", self._cloud), ("odom", self._odom),
+                              ("goal", self._goal)):
+                out[f"{key}_received"] = slot.received
+                out[f"{key}_rejected"] = slot.rejected
+            return out
+
+
+# ---------------------------------------------------------------------------------------
+# Glue the nodes share (the middleware's logging functions are passed in)
+# ---------------------------------------------------------------------------------------
+
+
+def dispatch_logs(entries: list[LogEntry], *, debug: Callable[[str], Any], info: Callable[[str], Any],
+                  warn: Callable[[str], Any], error: Callable[[str], Any]) -> None:
+    """Send each entry to the logging function of its level (unknown levels: info)."""
+    # One call site per severity: rclpy refuses a severity change at one call site.
+    for e in entries:
+        if e.level == "error":
+            error(e.message)
+        elif e.level == "warn":
+            warn(e.message)
+        elif e.level == "debug":
+            debug(e.message)
+        else:
+            info(e.message)
+
+
+def guarded_input(handler: Callable[[Any, float], list[LogEntry]], now_s: Callable[[], float],
+                  log: Callable[[list[LogEntry]], Any], error: Callable[[str], Any]) -> Callable[[Any], None]:
+    """A subscriber callback: ``log(handler(msg, now_s()))``; an exception is logged with
+    ``error`` and goes no further (a callback must never take the node down)."""
+    def callback(msg: Any) -> None:
+        try:
+            log(handler(msg, now_s()))
+        except Exception as exc:  # noqa: BLE001 - a callback must never take the node down
+            error(f"input callback failed: {type(exc).__name__}: {exc}")
+    return callback

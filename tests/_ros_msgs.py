@@ -1,0 +1,63 @@
+"""Stand-ins for ROS messages: plain namespaces with the ROS field names.
+
+pcmpc.ros.messages reads attributes only, so the unit tests of pcmpc.ros need no
+middleware. Shared by tests/test_ros_messages.py and tests/test_ros_loop.py.
+"""
+
+from __future__ import annotations
+
+import math
+from types import SimpleNamespace as NS
+
+import numpy as np
+
+
+def stamp(t):
+    return NS(sec=int(math.floor(t)), nanosec=int(round((t - math.floor(t)) * 1e9)))
+
+
+def scan(t=100.0, ranges=None, n=360, angle_min=-math.pi, inc=None, angle_max=None, rmin=0.1, rmax=10.0,
+         frame="laser"):
+    inc = 2 * math.pi / n if inc is None else inc
+    ranges = np.full(n, np.inf, dtype=np.float32) if ranges is None else ranges
+    angle_max = angle_min + (len(ranges) - 1) * (2 * math.pi / n) if angle_max is None else angle_max
+    return NS(header=NS(stamp=stamp(t), frame_id=frame), angle_min=angle_min, angle_max=angle_max,
+              angle_increment=inc, range_min=rmin, range_max=rmax, ranges=ranges, intensities=[])
+
+
+def odom(t=100.0, pos=(0.0, 0.0, 0.0), quat=(0.0, 0.0, 0.0, 1.0), vel=(0.0, 0.0, 0.0), frame="odom",
+         child="base_link"):
+    return NS(header=NS(stamp=stamp(t), frame_id=frame), child_frame_id=child,
+              pose=NS(pose=NS(position=NS(x=pos[0], y=pos[1], z=pos[2]),
+                              orientation=NS(x=quat[0], y=quat[1], z=quat[2], w=quat[3]))),
+              twist=NS(twist=NS(linear=NS(x=vel[0], y=vel[1], z=vel[2]))))
+
+
+def goal(pos=(5.0, 0.0, 0.0), frame="odom", t=100.0):
+    return NS(header=NS(stamp=stamp(t), frame_id=frame), pose=NS(position=NS(x=pos[0], y=pos[1], z=pos[2])))
+
+
+def field(name, offset, datatype, count=1):
+    return NS(name=name, offset=offset, datatype=datatype, count=count)
+
+
+def cloud(points, t=100.0, dtype="<f4", extra_pad=0, height=1, row_pad=0, fields=None):
+    """PointCloud2 stand-in with x, y, z of ``dtype`` and ``extra_pad`` bytes after them."""
+    pts = np.asarray(points, dtype=float).reshape(-1, 3)
+    dt = np.dtype(dtype)
+    size = dt.itemsize
+    point_step = 3 * size + extra_pad
+    width = len(pts) // height
+    code = {"f4": 7, "f8": 8, "i2": 3}[dt.str[1:]]
+    rows = []
+    for r in range(height):
+        row = b"".join(np.array(p, dtype=dt).tobytes() + b"\xab" * extra_pad for p in pts[r * width:(r + 1) * width])
+        rows.append(row + b"\x00" * row_pad)
+    return NS(header=NS(stamp=stamp(t), frame_id="lidar"), height=height, width=width,
+              fields=fields or [field("x", 0, code), field("y", size, code), field("z", 2 * size, code)],
+              is_bigendian=dt.str[0] == ">", point_step=point_step, row_step=width * point_step + row_pad,
+              data=b"".join(rows), is_dense=False)
+
+
+def yaw_quat(yaw):
+    return (0.0, 0.0, math.sin(yaw / 2), math.cos(yaw / 2))
