@@ -11,7 +11,7 @@ from pathlib import Path
 from typing import Any, Iterator
 
 from ..ros.messages import InputError, odometry_from_msg, scan_from_msg, stamp_to_s
-from .frames import Frame, ReplayError
+from .frames import Frame, ReplayError, ScanWindow
 
 __all__ = ["read_bag"]
 
@@ -63,7 +63,7 @@ def read_bag(path: str | Path, *, scan_topic: str | None = None, odom_topic: str
         odom_conns = pick("nav_msgs/msg/Odometry", odom_topic, "--odom-topic")
         scan_ids = {c.id for c in scan_conns}
         odom = None
-        count = kept = 0
+        window = ScanWindow(start, max_scans)
         index = {"scan": 0, "odom": 0}
         for conn, bag_time_ns, raw in reader.messages(connections=scan_conns + odom_conns):
             is_scan = conn.id in scan_ids
@@ -82,12 +82,11 @@ def read_bag(path: str | Path, *, scan_topic: str | None = None, odom_topic: str
                 continue
             if odom is None:
                 continue
-            count += 1
-            if count <= start:
-                continue
-            if max_scans is not None and kept >= max_scans:
+            verdict = window.admit()
+            if verdict == "stop":
                 break
-            kept += 1
+            if verdict == "skip":
+                continue
             try:
                 t = stamp_to_s(msg.header.stamp)
             except InputError:

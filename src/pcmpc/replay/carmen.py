@@ -16,7 +16,7 @@ from typing import Iterator
 
 import numpy as np
 
-from .frames import Frame, ReplayError
+from .frames import Frame, ReplayError, ScanWindow
 
 __all__ = ["CARMEN_NO_RETURN_M", "read_carmen"]
 
@@ -46,8 +46,7 @@ def read_carmen(path: str | Path, *, start: int = 0, max_scans: int | None = Non
 
     path = Path(path)
     opener = gzip.open if _is_gzip(path) else open
-    count = 0
-    kept = 0
+    window = ScanWindow(start, max_scans)
     found = False
     try:
         with opener(path, "rt", encoding="utf-8", errors="strict") as f:
@@ -72,12 +71,11 @@ def read_carmen(path: str | Path, *, start: int = 0, max_scans: int | None = Non
                     raise ReplayError(f"{where}: FLASER field is not a number ({exc})") from None
                 if not np.all(np.isfinite(nums[n:])):
                     raise ReplayError(f"{where}: FLASER pose or timestamp is not finite")
-                count += 1
-                if count <= start:
-                    continue
-                if max_scans is not None and kept >= max_scans:
+                verdict = window.admit()
+                if verdict == "stop":
                     break
-                kept += 1
+                if verdict == "skip":
+                    continue
                 ranges = nums[:n].copy()
                 with np.errstate(invalid="ignore"):
                     ranges[ranges >= CARMEN_NO_RETURN_M - 1e-6] = np.inf

@@ -1,4 +1,5 @@
-"""What every log reader yields: one :class:`Frame` per recorded scan; :class:`ReplayError`."""
+"""What every log reader yields: one :class:`Frame` per recorded scan; :class:`ReplayError`;
+:class:`ScanWindow`, the ``start`` / ``max_scans`` selection both readers apply."""
 
 from __future__ import annotations
 
@@ -6,7 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["ReplayError", "Frame"]
+__all__ = ["ReplayError", "Frame", "ScanWindow"]
 
 
 class ReplayError(ValueError):
@@ -30,3 +31,25 @@ class Frame:
     velocity_mps: np.ndarray | None = None
     error: str | None = None
     where: str = ""
+
+
+@dataclass
+class ScanWindow:
+    """Which of the scans a reader finds it yields: not the first ``start``, and no more
+    than ``max_scans`` (None: no limit). The reader calls :meth:`admit` for each scan it
+    has found valid, before converting it."""
+
+    start: int = 0
+    max_scans: int | None = None
+    seen: int = 0
+    kept: int = 0
+
+    def admit(self) -> str:
+        """'skip' (before ``start``), 'stop' (``max_scans`` already kept) or 'keep'."""
+        self.seen += 1
+        if self.seen <= self.start:
+            return "skip"
+        if self.max_scans is not None and self.kept >= self.max_scans:
+            return "stop"
+        self.kept += 1
+        return "keep"
