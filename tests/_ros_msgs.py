@@ -1,7 +1,9 @@
 """Stand-ins for ROS messages: plain namespaces with the ROS field names.
 
 pcmpc.ros.messages reads attributes only, so the unit tests of pcmpc.ros need no
-middleware. Shared by tests/test_ros_messages.py and tests/test_ros_loop.py.
+middleware. Shared by tests/test_ros_messages.py and tests/test_ros_loop.py; and
+:func:`circle_ranges`, what a scanner sees of a cylinder, by every ROS and replay test
+(the ROS 1 driver too: numpy only).
 """
 
 from __future__ import annotations
@@ -61,3 +63,17 @@ def cloud(points, t=100.0, dtype="<f4", extra_pad=0, height=1, row_pad=0, fields
 
 def yaw_quat(yaw):
     return (0.0, 0.0, math.sin(yaw / 2), math.cos(yaw / 2))
+
+
+def circle_ranges(angles_rad, center_m, radius_m):
+    """float32 ranges of beams from the origin at ``angles_rad`` to a circle (centre
+    (2,), radius) in the same frame: the first intersection, inf (no return) for a miss."""
+    a = np.asarray(angles_rad)
+    d = np.stack([np.cos(a), np.sin(a)], 1)
+    c = np.asarray(center_m)
+    b = d @ c
+    disc = b * b - (c @ c - radius_m**2)
+    hit = (disc >= 0) & (b > 0)
+    r = np.full(len(a), np.inf)
+    r[hit] = b[hit] - np.sqrt(disc[hit])
+    return r.astype(np.float32)

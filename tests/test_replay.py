@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from _ros_msgs import circle_ranges
 from pcmpc import BackupController, LaserScan
 from pcmpc.cli import main as cli_main
 from pcmpc.replay import (
@@ -46,15 +47,7 @@ def robot_position(t):
 
 def cylinder_ranges(pos):
     """float32 ranges, local frame (yaw YAW), of the cylinder seen from pos."""
-    a = -math.pi + INC * np.arange(N_BEAMS) + YAW
-    d = np.stack([np.cos(a), np.sin(a)], 1)
-    c = CYL + np.array([0.05, 0.0]) - pos[:2]
-    b = d @ c
-    disc = b * b - (c @ c - CYL_R**2)
-    hit = (disc >= 0) & (b > 0)
-    r = np.full(N_BEAMS, np.inf)
-    r[hit] = b[hit] - np.sqrt(disc[hit])
-    return r.astype(np.float32)
+    return circle_ranges(-math.pi + INC * np.arange(N_BEAMS) + YAW, CYL + np.array([0.05, 0.0]) - pos[:2], CYL_R)
 
 
 def _messages(ts, ros1: bool, nan_scan_at: int | None = None):

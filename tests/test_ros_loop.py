@@ -11,7 +11,7 @@ import math
 import numpy as np
 import pytest
 
-from _ros_msgs import cloud, goal, odom, scan, yaw_quat
+from _ros_msgs import circle_ranges, cloud, goal, odom, scan, yaw_quat
 from pcmpc import BackupController, CommandStatus, LaserScan
 from pcmpc.ros import loop as ros_loop
 from pcmpc.ros.loop import DIAG_ERROR, DIAG_OK, DIAG_STALE, ControlLoop, LogThrottle
@@ -35,15 +35,7 @@ def make_loop(**params):
 
 
 def obstacle_ranges(n=360, center=(1.5, 0.15), radius=0.3):
-    a = -math.pi + 2 * math.pi / n * np.arange(n)
-    d = np.stack([np.cos(a), np.sin(a)], 1)
-    c = np.asarray(center)
-    b = d @ c
-    disc = b * b - (c @ c - radius**2)
-    hit = (disc >= 0) & (b > 0)
-    r = np.full(n, np.inf)
-    r[hit] = b[hit] - np.sqrt(disc[hit])
-    return r.astype(np.float32)
+    return circle_ranges(-math.pi + 2 * math.pi / n * np.arange(n), center, radius)
 
 
 def feed(loop, t, yaw=0.0, vel=(0.8, 0.0, 0.0), pos=(1.0, 2.0, 0.5), ranges=None, goal_pos=None):

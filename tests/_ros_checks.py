@@ -1,0 +1,461 @@
+"""The half of the ROS 1 / ROS 2 integration tests that does not depend on the middleware.
+
+tests/test_ros1.py and tests/test_ros2.py each isolate their middleware their own way
+(a loopback rosmaster / a private network namespace), start a driver (the test file run
+as a script, under the middleware's interpreter) that starts the node, publishes the
+phases of :meth:`Driver.phases` and records what the node publishes to JSON; the pytest
+side then calls the checks below on that record. Each file gives its own
+:class:`Scenario` (a different vehicle pose, scanner and obstacle), so the same checks
+see two different geometries.
+
+The drivers import this module too, and the ROS 1 interpreter has no pytest: only the
+standard library and numpy at module level (pcmpc is imported where it is needed).
+
+The record: ``cmd`` rows [driver time, phase, x, y, z, frame_id, header stamp],
+``diag`` rows [driver time, phase, level, message, values, header stamp], ``path`` rows
+[driver time, phase, frame_id, first three positions, number of poses], ``phases`` rows
+[name, driver time, node clock at the start]; then ready_s, node_alive_at_end,
+node_exit, bad_exit, bad_output, node_log (and node_died_in if the node died).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import re
+import subprocess
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from types import SimpleNamespace
+from typing import Any, Callable
+
+import numpy as np
+
+from _ros_msgs import circle_ranges
+
+REPO = Path(__file__).resolve().parents[1]
+
+#: the driver publishes every input at this period (20 Hz, twice the node's rate)
+PUBLISH_PERIOD_S = 0.05
+
+
+def rot_z(yaw):
+    c, s = math.cos(yaw), math.sin(yaw)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def with_this_tree(env: dict[str, str], keep_existing: bool = True) -> dict[str, str]:
+    """``env`` with this checkout's ``src`` first on PYTHONPATH, so the node and driver
+    import the pcmpc under test and not whatever the interpreter's editable install
+    points at. ``keep_existing`` False drops an inherited PYTHONPATH (ROS 1: one made
+    for the ROS 2 venv must not shadow Debian's message packages)."""
+    parts = [str(REPO / "src")]
+    if keep_existing and env.get("PYTHONPATH"):
+        parts.append(env["PYTHONPATH"])
+    return {**env, "PYTHONPATH": os.pathsep.join(parts)}
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """One vehicle pose, scanner and obstacle layout (body frame: x forward, y left).
+
+    The cloud is a grid at ``out_of_band_z_m`` (outside the node's z band: must be
+    ignored although it lies right in front), ``n_nan`` NaN points (no return) and, with
+    an obstacle, a post of ``post_points`` points at ``post_z_m``. ``zero_increment_rad``
+    and ``short_ranges`` make the garbage scans; ``turn_sign`` is the side (+1 left, -1
+    right) the vehicle must turn to, away from the cylinder; ``slow_margin_mps`` how far
+    below the current forward speed the first command must be.
+    """
+
+    rate_hz: float
+    stale_s: float
+    yaw_rad: float
+    position_m: tuple[float, float, float]
+    v_body_mps: tuple[float, float, float]
+    goal_body_m: tuple[float, float, float]
+    n_beams: int
+    angle_min_rad: float
+    angle_inc_rad: float
+    obstacle_c_m: tuple[float, float]
+    obstacle_r_m: float
+    post_m: tuple[float, float]
+    out_of_band_z_m: float
+    n_nan: int
+    post_points: int
+    post_z_m: float
+    zero_increment_rad: float
+    short_ranges: int
+    turn_sign: float
+    slow_margin_mps: float
+
+    @property
+    def position(self) -> np.ndarray:
+        return np.array(self.position_m)
+
+    @property
+    def v_body(self) -> np.ndarray:
+        return np.array(self.v_body_mps)
+
+    @property
+    def settle_s(self) -> float:
+        # A new input is used at the next tick (<= 1 period) and the command reaches the
+        # driver over loopback in well under a period: two periods of settling.
+        return 2.0 / self.rate_hz
+
+    def goal_world(self) -> np.ndarray:
+        return self.position + rot_z(self.yaw_rad) @ np.array(self.goal_body_m)
+
+    def scan_ranges(self, obstacle: bool) -> np.ndarray:
+        """float32 ranges: inf (no return) except the cylinder."""
+        if not obstacle:
+            return np.full(self.n_beams, np.inf, dtype=np.float32)
+        a = self.angle_min_rad + self.angle_inc_rad * np.arange(self.n_beams)
+        return circle_ranges(a, self.obstacle_c_m, self.obstacle_r_m)
+
+    def cloud_xyz(self, obstacle: bool) -> np.ndarray:
+        """float32 (P, 3) cloud: the out-of-band grid, NaN points, with ``obstacle`` the post."""
+        gx, gy = np.meshgrid(np.linspace(0.3, 2.0, 8), np.linspace(-1.0, 1.0, 9))
+        parts = [np.column_stack([gx.ravel(), gy.ravel(), np.full(gx.size, self.out_of_band_z_m)]),
+                 np.full((self.n_nan, 3), np.nan)]
+        if obstacle:
+            a = np.linspace(0, 2 * np.pi, self.post_points, endpoint=False)
+            parts.append(np.column_stack([self.post_m[0] + 0.1 * np.cos(a), self.post_m[1] + 0.1 * np.sin(a),
+                                          np.full(self.post_points, self.post_z_m)]))
+        return np.concatenate(parts).astype(np.float32)
+
+    def reference_command(self, obstacle: bool) -> np.ndarray:
+        """What the core controller commands from rest for the same inputs (world)."""
+        from pcmpc import BackupController, LaserScan
+
+        scan = LaserScan(ranges_m=self.scan_ranges(obstacle).astype(float), angle_min_rad=self.angle_min_rad,
+                         angle_increment_rad=self.angle_inc_rad, range_min_m=0.1, range_max_m=10.0)
+        c = self.cloud_xyz(obstacle).astype(float)
+        c = c[np.isfinite(c).all(axis=1) & (np.abs(c[:, 2]) <= 0.3)][:, :2]
+        points = np.concatenate([scan.to_points(), c])
+        cmd = BackupController().step(rot_z(self.yaw_rad) @ self.v_body, self.goal_world(), points,
+                                      position_m=self.position, yaw_rad=self.yaw_rad)
+        return np.asarray(cmd.velocity_mps)
+
+    def params_yaml(self, safety_distance_m: float) -> str:
+        """The node's parameter file for the scenario (ROS 2 format; the ROS 1 node reads it too)."""
+        return f"""\
+pcmpc_backup_controller:
+  ros__parameters:
+    rate_hz: {self.rate_hz}
+    stale_timeout_s: {self.stale_s}
+    scan_topic: /scan
+    pointcloud_topic: /points
+    odom_topic: /odom
+    goal_topic: /goal
+    cmd_topic: /cmd_vel
+    path_topic: /predicted_path
+    world_frame: odom
+    log_throttle_s: 0.2
+    safety:
+      distance_m: {safety_distance_m}
+"""
+
+    def garbage_cases(self) -> list[tuple[str, list[str]]]:
+        """(phase, words the node log must hold) of every garbage phase."""
+        return [
+            ("nan_scan", ["scan on '/scan' refused", "NaN"]),
+            ("empty_scan", ["scan has no beams"]),
+            ("zero_increment", ["angle_increment must be > 0"]),
+            ("length_mismatch", [f"has {self.short_ranges} ranges"]),
+            ("nan_odom", ["odometry on '/odom' refused", "twist.linear has NaN"]),
+            ("empty_cloud", ["point cloud on '/points' refused", "no points"]),
+        ]
+
+
+# --- the driver's middleware-free half (runs under the middleware's interpreter) -----------
+
+
+class Driver:
+    """Message factories, the record and the phase schedule of a driver.
+
+    ``types``: the middleware's LaserScan, PointCloud2, PointField, Odometry, PoseStamped
+    classes (attributes of those names); ``stamp(offset_s)`` the middleware's time
+    message for now + offset; ``stamp_s(msg_stamp)`` a received stamp in seconds;
+    ``clock_s()`` the node clock now (s).
+    """
+
+    def __init__(self, scn: Scenario, types: Any, stamp: Callable[[float], Any],
+                 stamp_s: Callable[[Any], float], clock_s: Callable[[], float]):
+        self.scn, self.types = scn, types
+        self._stamp, self._stamp_s, self._clock_s = stamp, stamp_s, clock_s
+        self.t0 = time.monotonic()
+        self.rec: dict[str, Any] = {"cmd": [], "diag": [], "path": [], "phases": []}
+        self.phase = "start"
+
+    def now_rel(self) -> float:
+        return time.monotonic() - self.t0
+
+    # -- recording -------------------------------------------------------------------------
+
+    def on_cmd(self, m) -> None:
+        self.rec["cmd"].append([self.now_rel(), self.phase, m.twist.linear.x, m.twist.linear.y, m.twist.linear.z,
+                                m.header.frame_id, self._stamp_s(m.header.stamp)])
+
+    def on_diag(self, m) -> None:
+        for s in m.status:
+            level = s.level[0] if isinstance(s.level, bytes) else int(s.level)  # ROS 2: a byte
+            self.rec["diag"].append([self.now_rel(), self.phase, level, s.message,
+                                     {kv.key: kv.value for kv in s.values}, self._stamp_s(m.header.stamp)])
+
+    def on_path(self, m) -> None:
+        self.rec["path"].append([self.now_rel(), self.phase, m.header.frame_id,
+                                 [[p.pose.position.x, p.pose.position.y, p.pose.position.z] for p in m.poses[:3]],
+                                 len(m.poses)])
+
+    # -- messages --------------------------------------------------------------------------
+
+    def scan_msg(self, ranges, increment=None, n_expected=None):
+        s = self.scn
+        m = self.types.LaserScan()
+        m.header.stamp = self._stamp(0.0)
+        m.header.frame_id = "laser"
+        n = len(ranges) if n_expected is None else n_expected
+        m.angle_min = s.angle_min_rad
+        m.angle_increment = s.angle_inc_rad if increment is None else increment
+        m.angle_max = s.angle_min_rad + (n - 1) * s.angle_inc_rad
+        m.range_min, m.range_max = 0.1, 10.0
+        m.ranges = [float(x) for x in ranges]
+        return m
+
+    def cloud_msg(self, xyz):
+        point_field = self.types.PointField
+        m = self.types.PointCloud2()
+        m.header.stamp = self._stamp(0.0)
+        m.header.frame_id = "laser"
+        m.height, m.width = 1, len(xyz)
+        m.fields = [point_field(name=n, offset=4 * i, datatype=point_field.FLOAT32, count=1)
+                    for i, n in enumerate("xyz")]
+        m.is_bigendian = False
+        m.point_step, m.row_step = 12, 12 * len(xyz)
+        m.data = np.ascontiguousarray(xyz, dtype="<f4").tobytes()
+        m.is_dense = False
+        return m
+
+    def odom_msg(self, stamp_offset_s=0.0, nan=False):
+        s = self.scn
+        m = self.types.Odometry()
+        m.header.stamp = self._stamp(stamp_offset_s)
+        m.header.frame_id = "odom"
+        m.child_frame_id = "base_link"
+        m.pose.pose.position.x, m.pose.pose.position.y, m.pose.pose.position.z = (float(x) for x in s.position)
+        m.pose.pose.orientation.z, m.pose.pose.orientation.w = math.sin(s.yaw_rad / 2), math.cos(s.yaw_rad / 2)
+        m.twist.twist.linear.x = float("nan") if nan else float(s.v_body[0])
+        return m
+
+    def goal_msg(self):
+        m = self.types.PoseStamped()
+        m.header.stamp = self._stamp(0.0)
+        m.header.frame_id = "odom"
+        m.pose.position.x, m.pose.position.y, m.pose.position.z = (float(x) for x in self.scn.goal_world())
+        m.pose.orientation.w = 1.0
+        return m
+
+    # -- the run ---------------------------------------------------------------------------
+
+    def phases(self) -> list[tuple[str, float, dict[str, Any]]]:
+        """(name, seconds, what to publish) of every phase, in order. ``goal`` defaults to on."""
+        s = self.scn
+        good_scan = lambda: self.scan_msg(s.scan_ranges(True))  # noqa: E731
+        free_scan = lambda: self.scan_msg(s.scan_ranges(False))  # noqa: E731
+        good_cloud = lambda: self.cloud_msg(s.cloud_xyz(True))  # noqa: E731
+        free_cloud = lambda: self.cloud_msg(s.cloud_xyz(False))  # noqa: E731
+        good = {"scan": good_scan, "cloud": good_cloud, "odom": self.odom_msg}
+        return [
+            ("waiting", 0.6, {"goal": False}),
+            ("obstacle", 1.5, good),
+            ("odom_stopped", 1.5, {"scan": good_scan, "cloud": good_cloud}),
+            ("odom_old_stamps", 1.0, {"scan": good_scan, "cloud": good_cloud, "odom": lambda: self.odom_msg(-2.0)}),
+            # Free inputs first with old-stamped odometry (still hovering), so that the first
+            # command of "free" is computed from rest on free-space data only.
+            ("free_prep", 0.4, {"scan": free_scan, "cloud": free_cloud, "odom": lambda: self.odom_msg(-2.0)}),
+            ("free", 1.5, {"scan": free_scan, "cloud": free_cloud, "odom": self.odom_msg}),
+            ("nan_scan", 0.8, {**good, "scan": lambda: self.scan_msg(np.full(s.n_beams, np.nan))}),
+            ("recover1", 0.8, good),
+            ("empty_scan", 0.8, {**good, "scan": lambda: self.scan_msg([], n_expected=s.n_beams)}),
+            ("zero_increment", 0.8, {**good, "scan": lambda: self.scan_msg(s.scan_ranges(True),
+                                                                          increment=s.zero_increment_rad)}),
+            ("length_mismatch", 0.8, {**good, "scan": lambda: self.scan_msg(s.scan_ranges(True)[:s.short_ranges],
+                                                                           n_expected=s.n_beams)}),
+            ("nan_odom", 0.8, {**good, "odom": lambda: self.odom_msg(nan=True)}),
+            ("empty_cloud", 0.8, {**good, "cloud": lambda: self.cloud_msg(np.zeros((0, 3)))}),
+            ("recover2", 1.0, good),
+        ]
+
+    def wait_ready(self, wait: Callable[[], None], alive: Callable[[], bool], timeout_s: float = 40.0) -> bool:
+        """Wait for the node's first diagnostic (it ticks from the start); sets ready_s."""
+        deadline = time.monotonic() + timeout_s
+        while not self.rec["diag"] and time.monotonic() < deadline and alive():
+            wait()
+        self.rec["ready_s"] = self.now_rel() if self.rec["diag"] else None
+        return self.rec["ready_s"] is not None
+
+    def run_phases(self, pubs: SimpleNamespace, wait: Callable[[], None], alive: Callable[[], bool]) -> None:
+        """Every phase: its inputs every PUBLISH_PERIOD_S, ``wait()`` between (the ROS 2
+        driver spins there), while recording. ``pubs``: scan, cloud, odom, goal publishers."""
+        for name, seconds, sources in self.phases():
+            self.phase = name
+            self.rec["phases"].append([name, self.now_rel(), self._clock_s()])
+            makers = [(pubs.scan, sources.get("scan")), (pubs.cloud, sources.get("cloud")),
+                      (pubs.odom, sources.get("odom")), (pubs.goal, self.goal_msg if sources.get("goal", True) else None)]
+            end = time.monotonic() + seconds
+            next_pub = 0.0
+            while time.monotonic() < end:
+                if time.monotonic() >= next_pub:
+                    next_pub = time.monotonic() + PUBLISH_PERIOD_S
+                    for pub, make in makers:
+                        if make is not None:
+                            pub.publish(make())
+                wait()
+                if not alive():
+                    self.rec["node_died_in"] = name
+                    break
+
+    def stop_node(self, proc: subprocess.Popen, signal_number: int, timeout_s: float) -> None:
+        """Record whether the node survived, stop it with ``signal_number``, record its exit."""
+        self.rec["node_alive_at_end"] = proc.poll() is None
+        proc.send_signal(signal_number)
+        try:
+            self.rec["node_exit"] = proc.wait(timeout=timeout_s)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            self.rec["node_exit"] = "killed"
+
+    def record_bad_start(self, bad: subprocess.CompletedProcess) -> None:
+        self.rec["bad_exit"] = bad.returncode
+        self.rec["bad_output"] = bad.stdout + bad.stderr
+
+
+# --- reading the record (pytest side) ---------------------------------------------------------
+
+
+def _window(rec, name, settle_s):
+    starts = [p[2] for p in rec["phases"]]
+    i = [p[0] for p in rec["phases"]].index(name)
+    return starts[i] + settle_s, (starts[i + 1] if i + 1 < len(starts) else float("inf"))
+
+
+def cmds(rec, name, settle_s):
+    """Commands *computed* (header stamp, node clock) in phase ``name`` at least
+    ``settle_s`` after it began, (K, 3): delivery delays cannot move a command into the
+    wrong phase."""
+    lo, hi = _window(rec, name, settle_s)
+    rows = [r[2:5] for r in rec["cmd"] if lo <= r[6] < hi]
+    return np.array(rows).reshape(-1, 3)
+
+
+def diags(rec, name, settle_s):
+    """Diagnostics (level, message, values) stamped in phase ``name`` after ``settle_s``."""
+    lo, hi = _window(rec, name, settle_s)
+    return [d[2:5] for d in rec["diag"] if lo <= d[5] < hi]
+
+
+def zero_commands(rec, name, settle_s, at_least):
+    """At least ``at_least`` commands in the phase after ``settle_s``, all exactly zero."""
+    c = cmds(rec, name, settle_s)
+    assert len(c) >= at_least and np.all(c == 0.0), c
+
+
+# --- the checks both middlewares make -------------------------------------------------------------
+
+
+def node_started_and_survived(rec):
+    assert rec["ready_s"] is not None, rec["node_log"]
+    assert "node_died_in" not in rec, rec["node_log"]
+    assert rec["node_alive_at_end"], rec["node_log"]
+    assert rec["node_exit"] == 0, rec["node_log"]
+
+
+def ticks_at_the_configured_rate(rec, scn):
+    # Over the whole run: commands per second within 20 % of rate_hz (timer jitter on a
+    # loaded 2-core machine; a wrong period would be off by a factor).
+    t = np.array([r[6] for r in rec["cmd"]])  # header stamps: when the node ticked
+    rate = (len(t) - 1) / (t[-1] - t[0])
+    assert abs(rate - scn.rate_hz) < 0.2 * scn.rate_hz, rate
+
+
+def waiting_for_data_hovers(rec):
+    zero_commands(rec, "waiting", 0.0, at_least=3)
+
+
+def obstacle_ahead_slows_and_turns(rec, scn) -> np.ndarray:
+    """Returns the moving commands of the phase, world frame (K, 3)."""
+    c = cmds(rec, "obstacle", 0.0)
+    moving = c[np.linalg.norm(c, axis=1) > 0]
+    assert len(moving) >= 8, c
+    first = moving[0]  # computed from rest (the node reset during the hover before)
+    ref_obstacle, ref_free = scn.reference_command(True), scn.reference_command(False)
+    # Same deterministic solver on the same numbers (float32 ranges and cloud as sent):
+    # the outputs differ only if the solves stop at different iterates, each within
+    # tol / mu of the optimum (solver.tolerance 1e-2, mu >= 2 lambda_min(Q_u) = 2):
+    # 2 x 5e-3 = 1e-2 m/s; 2e-2 leaves a factor 2 for the penalty outer loop.
+    np.testing.assert_allclose(first, ref_obstacle, atol=2e-2)
+    body = rot_z(scn.yaw_rad).T @ first
+    body_free = rot_z(scn.yaw_rad).T @ ref_free
+    # Slows: the forward speed is well below both the current speed and what the same
+    # controller commands with nothing in the way.
+    assert body[0] < scn.v_body[0] - scn.slow_margin_mps and body[0] < body_free[0] - 0.2, (body, body_free)
+    # Turns: a clear lateral component away from the cylinder, where free space gives none.
+    assert scn.turn_sign * body[1] > 0.1 and abs(body_free[1]) < 1e-6, (body, body_free)
+    # The command is world-aligned (MAVROS convention), in the odometry frame.
+    assert {r[5] for r in rec["cmd"] if r[1] == "obstacle"} == {"odom"}
+    return moving
+
+
+def predicted_path_is_in_the_world_frame(rec, scn):
+    paths = [p for p in rec["path"] if p[1] == "obstacle" and p[4] > 0]
+    assert paths
+    frame, first3, n = paths[-1][2], np.array(paths[-1][3]), paths[-1][4]
+    assert frame == "odom" and n == 21  # N + 1 poses (horizon_steps 20)
+    np.testing.assert_allclose(first3[0], scn.position, atol=1e-9)  # row 0 = the vehicle
+    # p_1 = p_0 + T_s v_0 with v_0 = R(yaw) v_body: the path starts along the heading.
+    np.testing.assert_allclose(first3[1], scn.position + 0.1 * rot_z(scn.yaw_rad) @ scn.v_body, atol=1e-9)
+
+
+def stale_odometry_gives_zero_velocity(rec, scn):
+    # Odometry stops at the phase start: after stale_timeout_s plus settling, only zeros.
+    zero_commands(rec, "odom_stopped", scn.stale_s + scn.settle_s, at_least=5)
+    assert "hovering: no odometry" in rec["node_log"]  # the throttled warning
+
+
+def free_space_goes_straight_to_the_goal(rec, scn):
+    c = cmds(rec, "free", 0.0)
+    moving = c[np.linalg.norm(c, axis=1) > 0]
+    assert len(moving) >= 8
+    # The out-of-band grid (outside the z band) must be ignored: the command equals the
+    # free-space reference (tolerance as for the obstacle).
+    np.testing.assert_allclose(moving[0], scn.reference_command(False), atol=2e-2)
+
+
+def garbage_gives_zero_velocity_and_a_clear_log(rec, scn, phase, words):
+    zero_commands(rec, phase, scn.settle_s, at_least=3)
+    d = diags(rec, phase, scn.settle_s)
+    assert d and all(x[0] == 2 for x in d)  # level ERROR
+    for w in words:
+        assert w in rec["node_log"], (w, rec["node_log"][-3000:])
+
+
+def recovers_after_garbage(rec, scn, phase):
+    c = cmds(rec, phase, scn.settle_s)
+    assert len(c) >= 4 and np.all(np.linalg.norm(c, axis=1) > 0.05), c
+
+
+def bad_parameter_refuses_to_start(rec):
+    assert rec["bad_exit"] == 2, rec["bad_output"]
+    assert "safety.distance_m" in rec["bad_output"] and "not starting" in rec["bad_output"]
+
+
+def run_time(rec):
+    assert rec["wall_s"] < 60.0, rec["wall_s"]
+
+
+def diagnostics_say(rec, phase, settle_s, pattern, level=None):
+    """Every diagnostic of the phase after ``settle_s`` matches the regex ``pattern`` (and
+    has ``level``); there is at least one."""
+    d = diags(rec, phase, settle_s)
+    assert d and all((level is None or x[0] == level) and re.search(pattern, x[1]) for x in d), d[:2]
