@@ -42,6 +42,6 @@ constraints=$(mktemp)
 trap 'rm -f "$constraints"' EXIT
 .venv/bin/python -m pip freeze 2>/dev/null | grep -iE '^(numpy|numba|llvmlite)==' > "$constraints" || true
 "$ROS1_VENV/bin/python" -m pip install --quiet -c "$constraints" -e .
-"$ROS1_VENV/bin/python" -c "import rospy, sensor_msgs.msg, nav_msgs.msg, pcmpc.ros.common" \
+"$ROS1_VENV/bin/python" -c "import rospy, sensor_msgs.msg, nav_msgs.msg, pcmpc.ros.ros1_node" \
   || { echo "install-ros.sh: the ROS 1 environment $ROS1_VENV cannot import rospy + pcmpc" >&2; exit 1; }
 echo "install-ros.sh: ROS 2 in .venv, ROS 1 in $ROS1_VENV (rosmaster: $(command -v rosmaster))"
