@@ -54,6 +54,14 @@ class OcpData(NamedTuple):
     K_v]. lo, hi (3N,) m/s: the input box per flat entry. cloud (M, 2) m: points sorted
     by range. counts (N+1,) int64: step j only looks at cloud[:counts[j]].
     distance_m: the constraint distance d (m), d_s plus the reduction spacing.
+
+    Time-varying and auxiliary constraints (perception; empty arrays when unused):
+    movers (N+1, K, 2) m: each tracked moving obstacle's predicted position at step j's
+    time (row j: t + j T_s); mover_distance_m (N+1, K) m: the distance p_j must keep from
+    it (d_s + its extent + its position uncertainty at that time). aux (A, 2) m: points
+    kept at aux_distance_m (the boundary of unobserved space), sorted by range;
+    aux_counts (N+1,) int64: step j only looks at aux[:aux_counts[j]] (exact culling as
+    for the cloud). All pairs of these two sets use the pure penalty (no multipliers).
     """
 
     v0: np.ndarray
@@ -69,6 +77,11 @@ class OcpData(NamedTuple):
     cloud: np.ndarray
     counts: np.ndarray
     distance_m: float
+    movers: np.ndarray
+    mover_distance_m: np.ndarray
+    aux: np.ndarray
+    aux_counts: np.ndarray
+    aux_distance_m: float
 
 
 class Penalty(NamedTuple):

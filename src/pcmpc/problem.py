@@ -52,6 +52,7 @@ __all__ = [
     "rollout_kernel",
     "step_min_r2_kernel",
     "alm_update_kernel",
+    "extra_violations_kernel",
     "FIRST_CONSTRAINED_STEP",
 ]
 
@@ -197,6 +198,42 @@ def cost_grad_kernel(u, ocp, pen, lists, grad, ro, with_safety):  # pragma: no c
                     gy -= 2.0 * gs * w * dy
             LP[j, 0] += gx
             LP[j, 1] += gy
+        # Moving obstacles (each at its predicted position for step j, with its own
+        # distance) and auxiliary points (unknown-space boundary): pure penalty.
+        movers = ocp.movers
+        mdist = ocp.mover_distance_m
+        aux = ocp.aux
+        aux_counts = ocp.aux_counts
+        da = ocp.aux_distance_m
+        da2 = da * da
+        gsa = 0.5 / da if da > 0.0 else 0.0
+        for j in range(FIRST_CONSTRAINED_STEP, n + 1 if (movers.shape[1] > 0 or aux.shape[0] > 0) else 0):
+            px = P[j, 0]
+            py = P[j, 1]
+            gx = 0.0
+            gy = 0.0
+            for k in range(movers.shape[1]):
+                dx = px - movers[j, k, 0]
+                dy = py - movers[j, k, 1]
+                dk = mdist[j, k]
+                r2 = dx * dx + dy * dy
+                if r2 < dk * dk:
+                    gk = 0.5 / dk
+                    w = c * gk * (dk * dk - r2)
+                    pen_term += w * w * inv2c
+                    gx -= 2.0 * gk * w * dx
+                    gy -= 2.0 * gk * w * dy
+            for i in range(aux_counts[j]):
+                dx = px - aux[i, 0]
+                dy = py - aux[i, 1]
+                r2 = dx * dx + dy * dy
+                if r2 < da2:
+                    w = c * gsa * (da2 - r2)
+                    pen_term += w * w * inv2c
+                    gx -= 2.0 * gsa * w * dx
+                    gy -= 2.0 * gsa * w * dy
+            LP[j, 0] += gx
+            LP[j, 1] += gy
     # Adjoint sweep: lambda_k = dl/dx_k + A^T lambda_{k+1}; dJ/du_k = B^T lambda_{k+1}.
     for k in range(n - 1, 0, -1):
         for ax in range(3):
@@ -272,6 +309,34 @@ def alm_update_kernel(P, ocp, c, y):  # pragma: no cover
             y[j, i] = w if w > 0.0 else 0.0
 
 
+@nb.njit(cache=True, nogil=True)
+def extra_violations_kernel(P, ocp, first_step, out):  # pragma: no cover
+    """out[j - first_step] = the largest violation max(0, D - |p_j - o|) over the moving
+    obstacles (D = their distance at step j) and the auxiliary points (D = aux distance),
+    for the rows j >= first_step of P (N+1, 3). Returns the maximum over steps (m)."""
+    movers = ocp.movers
+    mdist = ocp.mover_distance_m
+    aux = ocp.aux
+    da = ocp.aux_distance_m
+    overall = 0.0
+    for j in range(first_step, P.shape[0]):
+        worst = 0.0
+        px = P[j, 0]
+        py = P[j, 1]
+        for k in range(movers.shape[1]):
+            v = mdist[j, k] - np.sqrt((px - movers[j, k, 0]) ** 2 + (py - movers[j, k, 1]) ** 2)
+            if v > worst:
+                worst = v
+        for i in range(ocp.aux_counts[j]):
+            v = da - np.sqrt((px - aux[i, 0]) ** 2 + (py - aux[i, 1]) ** 2)
+            if v > worst:
+                worst = v
+        out[j - first_step] = worst
+        if worst > overall:
+            overall = worst
+    return overall
+
+
 def constraint_distance_m(config: ControllerConfig) -> float:
     """The distance d imposed against the reduced cloud (m): d_s plus the reduction spacing,
     so that d_s holds against every original point (d_s alone without thinning)."""
@@ -297,6 +362,27 @@ def reach_radii(config: ControllerConfig, velocity_mps: np.ndarray) -> np.ndarra
     return np.concatenate([[0.0], np.cumsum(m.sample_time_s * bound)])
 
 
+def _movers(n1: int, positions, distances, f64) -> tuple[np.ndarray, np.ndarray]:
+    """Validated (N+1, K, 2) positions and (N+1, K) distances (K = 0 when None)."""
+    if positions is None or np.size(positions) == 0:
+        if distances is not None and np.size(distances):
+            raise ValueError("moving_distance_m given without moving_m")
+        return np.zeros((n1, 0, 2)), np.zeros((n1, 0))
+    pos = f64(positions)
+    if pos.ndim != 3 or pos.shape[0] != n1 or pos.shape[2] != 2:
+        raise ValueError(f"moving_m must have shape (N+1, K, 2) = ({n1}, K, 2), got {pos.shape}")
+    if distances is None:
+        raise ValueError("moving_m needs moving_distance_m (N+1, K)")
+    dist = f64(distances)
+    if dist.shape != pos.shape[:2]:
+        raise ValueError(f"moving_distance_m must have shape {pos.shape[:2]}, got {dist.shape}")
+    if not (np.all(np.isfinite(pos)) and np.all(np.isfinite(dist))):
+        raise ValueError("moving_m and moving_distance_m must be finite")
+    if np.any(dist <= 0.0):
+        raise ValueError(f"moving_distance_m must be > 0, got min {float(dist.min())!r}")
+    return pos, dist
+
+
 @dataclass(frozen=True)
 class Problem:
     """One instance of the OCP, in the local frame (origin at the vehicle).
@@ -309,6 +395,13 @@ class Problem:
     (N+1,), int64; step j is checked against cloud_m[:step_counts[j]] only: every other
     point is farther than reach_radii[j] + distance_m, so no admissible input brings p_j
     within distance_m of it (exact).
+
+    Perception's constraints (empty when unused): moving_m (N+1, K, 2), m: K moving
+    obstacles' predicted positions at each step's time (row j: t + j T_s, local frame);
+    moving_distance_m (N+1, K), m: the distance p_j keeps from each (d_s + extent +
+    uncertainty). unknown_m (A, 2), m: points on the boundary of unobserved space, sorted
+    by range and culled like the cloud (unknown_counts (N+1,)), kept at
+    unknown_distance_m. Constrained steps as for the cloud (j >= 2).
     Arrays are trusted (validated by the controller at the API boundary).
     """
 
@@ -320,6 +413,11 @@ class Problem:
     cloud_m: np.ndarray
     step_counts: np.ndarray
     distance_m: float
+    moving_m: np.ndarray
+    moving_distance_m: np.ndarray
+    unknown_m: np.ndarray
+    unknown_counts: np.ndarray
+    unknown_distance_m: float
 
     @classmethod
     def build(
@@ -330,8 +428,15 @@ class Problem:
         cloud_m,
         previous_input_mps=None,
         input_reference_mps=None,
+        *,
+        moving_m=None,
+        moving_distance_m=None,
+        unknown_m=None,
+        unknown_distance_m: float = 0.0,
     ) -> "Problem":
-        """Build from array-likes: reference of shape (6,) or (3,) (zero velocity), cloud (M, 2)."""
+        """Build from array-likes: reference of shape (6,) or (3,) (zero velocity), cloud (M, 2);
+        optional moving obstacles ((N+1, K, 2) positions with (N+1, K) distances) and
+        unknown-space boundary points ((A, 2) with unknown_distance_m > 0)."""
         f64 = lambda x: np.ascontiguousarray(np.asarray(x, dtype=float))  # noqa: E731
         ref = f64(reference).reshape(-1)
         if ref.shape == (3,):
@@ -344,6 +449,20 @@ class Problem:
         limit = (reach_radii(config, v0) + distance) * (1.0 + 1e-9) + 1e-12
         cloud, ranges = reduce_cloud(cloud, float(limit[-1]), spacing)
         counts = np.searchsorted(ranges, limit, side="right").astype(np.int64)
+        n1 = config.horizon_steps + 1
+        movers, mdist = _movers(n1, moving_m, moving_distance_m, f64)
+        aux = f64(unknown_m).reshape(-1, 2) if unknown_m is not None and np.size(unknown_m) else np.zeros((0, 2))
+        da = float(unknown_distance_m)
+        if aux.shape[0]:
+            if not (np.isfinite(da) and da > 0.0):
+                raise ValueError(f"unknown_distance_m must be > 0 with unknown points, got {unknown_distance_m!r}")
+            if not np.all(np.isfinite(aux)):
+                raise ValueError("unknown_m must be finite")
+            alimit = (reach_radii(config, v0) + da) * (1.0 + 1e-9) + 1e-12
+            aux, aranges = reduce_cloud(aux, float(alimit[-1]), 0.0)
+            acounts = np.searchsorted(aranges, alimit, side="right").astype(np.int64)
+        else:
+            acounts = np.zeros(n1, dtype=np.int64)
         return cls(
             config=config,
             velocity_mps=v0,
@@ -353,6 +472,11 @@ class Problem:
             cloud_m=cloud,
             step_counts=counts,
             distance_m=distance,
+            moving_m=movers,
+            moving_distance_m=mdist,
+            unknown_m=aux,
+            unknown_counts=acounts,
+            unknown_distance_m=da if aux.shape[0] else 0.0,
         )
 
     # ---- kernel form ----------------------------------------------------------------
@@ -391,6 +515,11 @@ class Problem:
             cloud=self.cloud_m,
             counts=self.step_counts,
             distance_m=float(self.distance_m),
+            movers=self.moving_m,
+            mover_distance_m=self.moving_distance_m,
+            aux=self.unknown_m,
+            aux_counts=self.unknown_counts,
+            aux_distance_m=float(self.unknown_distance_m),
         )
 
     # ---- evaluation helpers (allocate; for tests, reporting, reference solvers) ------
@@ -430,30 +559,41 @@ class Problem:
         return P, V
 
     def max_violation_m(self, u: np.ndarray, cloud_m: np.ndarray | None = None, distance_m: float | None = None) -> float:
-        """max(0, d - min horizontal distance) over constrained steps j >= 2, metres.
+        """max(0, d - min horizontal distance) over constrained steps j >= 2, metres (and the
+        moving-obstacle and unknown-space violations, which cloud_m / distance_m do not change).
 
         cloud_m: check against every point of another cloud (e.g. the unreduced one);
         default: this problem's (reduced) cloud. distance_m: d; default this problem's
         constraint distance (use config.safety.distance_m against an original cloud).
         """
         P, _ = self.predict(u)
+        extra = self._extra_violations(P).max(initial=0.0)
         if cloud_m is None:
             cloud, counts = self.cloud_m, self.step_counts
         else:
             cloud = np.ascontiguousarray(np.asarray(cloud_m, dtype=float).reshape(-1, 2))
             counts = np.full(P.shape[0], cloud.shape[0], dtype=np.int64)
         if cloud.shape[0] == 0:
-            return 0.0
+            return float(extra)
         r2 = step_min_r2_kernel(P, cloud, counts, FIRST_CONSTRAINED_STEP, np.empty(P.shape[0] - FIRST_CONSTRAINED_STEP))
         d = self.distance_m if distance_m is None else float(distance_m)
-        return max(0.0, d - float(np.sqrt(r2)))
+        return max(0.0, d - float(np.sqrt(r2)), float(extra))
+
+    def _extra_violations(self, P: np.ndarray) -> np.ndarray:
+        """Per constrained step, the violation of the moving-obstacle and unknown-space
+        distances (N - 1,), m (zeros without them)."""
+        out = np.zeros(self.horizon_steps + 1 - FIRST_CONSTRAINED_STEP)
+        if self.moving_m.shape[1] or self.unknown_m.shape[0]:
+            extra_violations_kernel(P, self.kernel_data(), FIRST_CONSTRAINED_STEP, out)
+        return out
 
     def step_violations_m(self, u: np.ndarray) -> np.ndarray:
-        """Per constrained step j = 2..N, max(0, d - distance to the nearest point), (N - 1,), m."""
+        """Per constrained step j = 2..N, the largest violation max(0, d - distance to the
+        nearest point), also of the moving-obstacle and unknown-space distances, (N - 1,), m."""
         P, _ = self.predict(u)
         r2 = np.empty(self.horizon_steps + 1 - FIRST_CONSTRAINED_STEP)
         step_min_r2_kernel(P, self.cloud_m, self.step_counts, FIRST_CONSTRAINED_STEP, r2)
-        return np.maximum(0.0, self.distance_m - np.sqrt(r2))
+        return np.maximum(np.maximum(0.0, self.distance_m - np.sqrt(r2)), self._extra_violations(P))
 
     def initial_step_violation_m(self) -> float:
         """Violation of the constraint distance at p_1 = T_s v_0, which no input can change (m)."""

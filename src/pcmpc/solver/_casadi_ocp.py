@@ -50,11 +50,14 @@ PAD_DISTANCE_M = 1.0e3
 
 @dataclass(frozen=True)
 class CasadiOcp:
-    """min f(x) s.t. lower <= x <= upper and g(x) >= d2 elementwise.
+    """min f(x) s.t. lower <= x <= upper and g(x) >= g_lower elementwise.
 
     x: (3N, 1) symbol. f: scalar expression, the cost without safety terms.
     g: (m, 1) squared horizontal distances. lower, upper: (3N,) input box.
-    d2: squared constraint distance, m^2. param: (n_p, 1) symbol or None.
+    d2: squared constraint distance of the cloud points, m^2. param: (n_p, 1) symbol or
+    None. g_lower: (m,) squared distance of each constraint, m^2 (d2 for cloud points;
+    the moving obstacles' and unknown-space points' own distances after them); None
+    means d2 everywhere.
     """
 
     x: Any
@@ -64,6 +67,12 @@ class CasadiOcp:
     upper: np.ndarray
     d2: float
     param: Any = None
+    g_lower: np.ndarray | None = None
+
+    @property
+    def lower_bounds(self) -> np.ndarray:
+        """g_lower, or d2 for every constraint."""
+        return np.full(self.num_constraints, self.d2) if self.g_lower is None else self.g_lower
 
     @property
     def num_constraints(self) -> int:
@@ -123,14 +132,29 @@ def build_ocp(problem: Problem, *, cull: bool = False, sym=ca.SX.sym) -> CasadiO
         ca.DM(problem.previous_input_mps.reshape(1, 3)),
     )
     cloud = problem.cloud_m
-    g = []
+    d2 = problem.distance_m**2
+    g, bounds = [], []
     for j in range(FIRST_CONSTRAINED_STEP, N + 1):
         m = int(problem.step_counts[j]) if cull else cloud.shape[0]
         if m:
             g.append((P[j - 1, 0] - ca.DM(cloud[:m, 0])) ** 2 + (P[j - 1, 1] - ca.DM(cloud[:m, 1])) ** 2)
+            bounds.append(np.full(m, d2))
+    # Moving obstacles: p_j against each obstacle's position at step j's time.
+    movers, mdist = problem.moving_m, problem.moving_distance_m
+    for j in range(FIRST_CONSTRAINED_STEP, N + 1):
+        if movers.shape[1]:
+            g.append((P[j - 1, 0] - ca.DM(movers[j, :, 0])) ** 2 + (P[j - 1, 1] - ca.DM(movers[j, :, 1])) ** 2)
+            bounds.append(mdist[j] ** 2)
+    aux = problem.unknown_m
+    for j in range(FIRST_CONSTRAINED_STEP, N + 1):
+        m = int(problem.unknown_counts[j]) if cull else aux.shape[0]
+        if m:
+            g.append((P[j - 1, 0] - ca.DM(aux[:m, 0])) ** 2 + (P[j - 1, 1] - ca.DM(aux[:m, 1])) ** 2)
+            bounds.append(np.full(m, problem.unknown_distance_m**2))
     lo, hi = _box(cfg)
     gvec = ca.vertcat(*g) if g else (ca.MX(0, 1) if isinstance(x, ca.MX) else ca.SX(0, 1))
-    return CasadiOcp(x=x, f=f, g=gvec, lower=lo, upper=hi, d2=problem.distance_m**2)
+    g_lower = np.concatenate(bounds) if bounds else np.zeros(0)
+    return CasadiOcp(x=x, f=f, g=gvec, lower=lo, upper=hi, d2=d2, g_lower=g_lower)
 
 
 def _param_layout(capacity: int) -> dict[str, slice]:

@@ -205,7 +205,8 @@ class AlpaqaSolver:
         name = "pcmpc_" + _digest(
             "instance", cfg.horizon_steps, cfg.model, cfg.weights, cfg.limits, problem.velocity_mps,
             problem.reference, problem.input_reference_mps, problem.previous_input_mps, problem.cloud_m,
-            problem.step_counts, problem.distance_m,
+            problem.step_counts, problem.distance_m, problem.moving_m, problem.moving_distance_m,
+            problem.unknown_m, problem.unknown_distance_m,
         )
         if self._last_instance is not None and self._last_instance[0] == name:
             return self._last_instance[1]  # the same instance again (benchmark repeats)
@@ -213,7 +214,7 @@ class AlpaqaSolver:
         desc = pa.minimize(ocp.f, ocp.x).subject_to_box((ocp.lower, ocp.upper))
         m = ocp.num_constraints
         if m:
-            desc = desc.subject_to(ocp.g, (np.full(m, ocp.d2), np.full(m, np.inf)))
+            desc = desc.subject_to(ocp.g, (ocp.lower_bounds, np.full(m, np.inf)))
         with _quiet():
             loaded = desc.with_name(name).compile(sym=ca.MX.sym)
         self._last_instance = (name, loaded)
@@ -226,6 +227,9 @@ class AlpaqaSolver:
         from ._casadi_ocp import build_parametric_ocp, parameter_value
 
         cfg = problem.config
+        if problem.moving_m.shape[1] or problem.unknown_m.shape[0]:
+            raise ValueError("structure='parametric' supports cloud points only; use structure='instance' for "
+                             "problems with moving obstacles or unknown-space points")
         cap = _capacity(problem.cloud_m.shape[0]) if self.capacity is None else self.capacity
         key = (cfg.horizon_steps, cfg.model, cfg.weights, cfg.limits, cap)
         loaded = _PARAMETRIC.get(key)

@@ -56,7 +56,7 @@ class IpoptSolver:
         if time_budget_s is not None:
             opts["ipopt.max_wall_time"] = float(time_budget_s)
         solver = ca.nlpsol("ref", "ipopt", nlp, opts)
-        lo, hi, d2 = ocp.lower, ocp.upper, ocp.d2
+        lo, hi, d2 = ocp.lower, ocp.upper, ocp.lower_bounds
         x0 = np.zeros(3 * N) if warm_start is None else np.clip(np.asarray(warm_start, float).reshape(-1), lo, hi)
         self.build_time_s = time.perf_counter() - t_build
         t0 = time.perf_counter()

@@ -40,7 +40,15 @@ from ..kernel_data import (
     Rollout,
     SolverWork,
 )
-from ..problem import FIRST_CONSTRAINED_STEP, Problem, alm_update_kernel, cost_grad_kernel, rollout_kernel, step_min_r2_kernel
+from ..problem import (
+    FIRST_CONSTRAINED_STEP,
+    Problem,
+    alm_update_kernel,
+    cost_grad_kernel,
+    extra_violations_kernel,
+    rollout_kernel,
+    step_min_r2_kernel,
+)
 from .clock import HAVE_KERNEL_CLOCK, NEVER_NS, monotonic_ns
 from .common import (
     CODE_CONVERGED,
@@ -71,14 +79,17 @@ _DIRECTION = {
 
 @nb.njit(cache=True, nogil=True)
 def cost_and_violation(u, ocp, y, work):  # pragma: no cover
-    """f(u) (no safety term) and the max violation of ocp.distance_m over steps j >= 2 (m).
+    """f(u) (no safety term) and the max violation over steps j >= 2 (m): of ocp.distance_m
+    against the cloud, and of the moving obstacles' and auxiliary points' distances.
     y: any (., .) float array (the Penalty placeholder; not read)."""
     ro = work.rollout
     f, _, _ = cost_grad_kernel(u, ocp, Penalty(1.0, y, False, 0.0, 0.0), work.lists, work.grad, ro, False)
-    if ocp.cloud.shape[0] == 0:
-        return f, 0.0
-    r2 = step_min_r2_kernel(ro.P, ocp.cloud, ocp.counts, FIRST_CONSTRAINED_STEP, work.r2_steps)
-    v = ocp.distance_m - np.sqrt(r2)
+    v = 0.0
+    if ocp.cloud.shape[0] > 0:
+        r2 = step_min_r2_kernel(ro.P, ocp.cloud, ocp.counts, FIRST_CONSTRAINED_STEP, work.r2_steps)
+        v = ocp.distance_m - np.sqrt(r2)
+    if ocp.movers.shape[1] > 0 or ocp.aux.shape[0] > 0:
+        v = max(v, extra_violations_kernel(ro.P, ocp, FIRST_CONSTRAINED_STEP, work.r2_steps))
     return f, (v if v > 0.0 else 0.0)
 
 

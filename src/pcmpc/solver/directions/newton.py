@@ -80,6 +80,14 @@ def position_hessians_kernel(u, ocp, pen, lists, ro, H2):  # pragma: no cover - 
     c = pen.c
     d2 = ocp.distance_m * ocp.distance_m
     gs = 0.5 / ocp.distance_m
+    movers = ocp.movers
+    mdist = ocp.mover_distance_m
+    aux = ocp.aux
+    aux_counts = ocp.aux_counts
+    da2 = ocp.aux_distance_m * ocp.aux_distance_m
+    gsa = 0.5 / ocp.aux_distance_m if ocp.aux_distance_m > 0.0 else 0.0
+    ka = c * 4.0 * gsa * gsa
+    has_extra = movers.shape[1] > 0 or aux.shape[0] > 0
     rollout_kernel(u, ocp.v0, ocp.dyn, P, ro.V)
     for j in range(n + 1):
         for a in range(2):
@@ -109,6 +117,33 @@ def position_hessians_kernel(u, ocp, pen, lists, ro, H2):  # pragma: no cover - 
                 hxy += k4 * dx * dy
                 hyy += k4 * dy * dy
                 curv -= 2.0 * gs * w
+        if has_extra:
+            # Moving obstacles and auxiliary points: the same terms with their distances.
+            for k in range(movers.shape[1]):
+                dx = px - movers[j, k, 0]
+                dy = py - movers[j, k, 1]
+                dk = mdist[j, k]
+                r2 = dx * dx + dy * dy
+                if r2 < dk * dk:
+                    gk = 0.5 / dk
+                    w = c * gk * (dk * dk - r2)
+                    kk = c * 4.0 * gk * gk
+                    active += 1
+                    hxx += kk * dx * dx
+                    hxy += kk * dx * dy
+                    hyy += kk * dy * dy
+                    curv -= 2.0 * gk * w
+            for i in range(aux_counts[j]):
+                dx = px - aux[i, 0]
+                dy = py - aux[i, 1]
+                r2 = dx * dx + dy * dy
+                if r2 < da2:
+                    w = c * gsa * (da2 - r2)
+                    active += 1
+                    hxx += ka * dx * dx
+                    hxy += ka * dx * dy
+                    hyy += ka * dy * dy
+                    curv -= 2.0 * gsa * w
         H2[j, 0, 0, 0] = hxx
         H2[j, 0, 0, 1] = hxy
         H2[j, 0, 1, 0] = hxy
@@ -179,6 +214,12 @@ def step_cap_kernel(d, ocp, pen, lists, margin, depth, ro):  # pragma: no cover
     P = ro.P
     DP = ro.LP
     DV = ro.LV
+    movers = ocp.movers
+    mdist = ocp.mover_distance_m
+    aux = ocp.aux
+    aux_counts = ocp.aux_counts
+    da = ocp.aux_distance_m
+    has_extra = movers.shape[1] > 0 or aux.shape[0] > 0
     t = dyn[0]
     a = dyn[1]
     kv = dyn[2]
@@ -220,4 +261,29 @@ def step_cap_kernel(d, ocp, pen, lists, margin, depth, ro):  # pragma: no cover
             te = (-b - np.sqrt(disc)) / aa
             if 0.0 < te < tau:
                 tau = te
+        if has_extra:
+            # Moving obstacles and auxiliary points inactive at x, with their distances.
+            for k in range(movers.shape[1]):
+                tau = _entry_time(px - movers[j, k, 0], py - movers[j, k, 1], ex, ey, aa, mdist[j, k], depth, tau)
+            for i in range(aux_counts[j]):
+                tau = _entry_time(px - aux[i, 0], py - aux[i, 1], ex, ey, aa, da, depth, tau)
     return tau
+
+
+@nb.njit(cache=True, nogil=True, inline="always")
+def _entry_time(dx, dy, ex, ey, aa, dist, depth, tau):  # pragma: no cover - compiled
+    """min(tau, first t in (0, tau) at which p + t e enters the (dist - depth)-disc of a
+    point at offset (dx, dy) = p - o that is inactive at p (|p - o| >= dist); aa = |e|^2."""
+    b = dx * ex + dy * ey
+    if b >= 0.0:
+        return tau
+    r2 = dx * dx + dy * dy
+    if r2 < dist * dist:
+        return tau  # active: the model knows it
+    rho = dist - depth
+    rho2 = rho * rho if rho > 0.0 else 0.0
+    disc = b * b - aa * (r2 - rho2)
+    if disc < 0.0:
+        return tau
+    te = (-b - np.sqrt(disc)) / aa
+    return te if 0.0 < te < tau else tau
