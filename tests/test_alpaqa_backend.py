@@ -16,6 +16,8 @@ import shutil
 import numpy as np
 import pytest
 
+pytestmark = pytest.mark.slow  # reference NLP solvers: builds and solves take seconds
+
 ca = pytest.importorskip("casadi", reason="the reference backends need casadi ([dev])")
 
 from pcmpc.config import ControllerConfig  # noqa: E402

@@ -174,6 +174,7 @@ def test_barn_index_range_resolves_to_the_shared_grids():
         resolve_world_set(f"barn:x@{shared('barn')}")
 
 
+@pytest.mark.slow
 def test_one_barn_run_is_scored(tmp_path):
     shared("barn/path_files/path_5.npy")
     res = run_batch(BatchSpec(worlds=[f"barn:5@{shared('barn')}"], out_dir=tmp_path, planner="gap",

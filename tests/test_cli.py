@@ -28,6 +28,7 @@ def test_scenarios_lists_the_builtins(capsys):
     assert "Impassable wall" in text
 
 
+@pytest.mark.slow
 def test_simulate_quadrotor_with_gif_and_overrides(tmp_path):
     out = tmp_path / "runs"
     rc = main(["simulate", "B", "--plant", "quadrotor", "--duration", "3", "--gif", "--out", str(out), "--lidar-noise", "0.01"])

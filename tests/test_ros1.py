@@ -123,7 +123,7 @@ def _skip_reason() -> str | None:
 
 
 _REASON = _skip_reason()
-pytestmark = pytest.mark.skipif(_REASON is not None, reason=_REASON or "")
+pytestmark = [pytest.mark.skipif(_REASON is not None, reason=_REASON or ""), pytest.mark.slow]  # nodes in a namespace: ~20 s
 
 
 def _free_port() -> int:

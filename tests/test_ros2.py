@@ -121,7 +121,7 @@ def _skip_reason() -> str | None:
 
 
 _REASON = _skip_reason()
-pytestmark = pytest.mark.skipif(_REASON is not None, reason=_REASON or "")
+pytestmark = [pytest.mark.skipif(_REASON is not None, reason=_REASON or ""), pytest.mark.slow]  # nodes in a namespace: ~20 s
 
 BAD_PARAMS = """\
 pcmpc_backup_controller:

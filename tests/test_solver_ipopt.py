@@ -16,6 +16,8 @@ local minimum of this nonconvex problem unless one of them is not converged.
 import numpy as np
 import pytest
 
+pytestmark = pytest.mark.slow  # reference NLP solvers: builds and solves take seconds
+
 pytest.importorskip("casadi")
 
 from pcmpc.config import CloudConfig, ControllerConfig, SolverConfig  # noqa: E402

@@ -189,6 +189,7 @@ def instances():
     return out
 
 
+@pytest.mark.slow
 def test_solutions_agree_with_ipopt(instances):
     pytest.importorskip("casadi")
     from pcmpc.solver.ipopt import IpoptSolver

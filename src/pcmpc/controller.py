@@ -15,8 +15,10 @@ stop / hover reference u = 0 and says so in the status.
 
 from __future__ import annotations
 
+import dataclasses
 import enum
 import math
+import warnings
 from dataclasses import dataclass
 from typing import Any
 
@@ -25,10 +27,16 @@ import numpy as np
 from ._checks import finite_float, positive_float, real_array, vector
 from .cloud import LaserScan, as_cloud
 from .config import ControllerConfig, Fallback
+from .model import propagate
 from .problem import Problem
 from .solver import PenaltySolver, SolveResult, SolveStatus, Solver
+from .timing import PoseHistory, StepTimes, rotation2, step_times
 
-__all__ = ["Waypoint", "Command", "CommandStatus", "BackupController"]
+__all__ = ["Waypoint", "Command", "CommandStatus", "BackupController", "UnstampedWarning"]
+
+
+class UnstampedWarning(UserWarning):
+    """step() was called without stamp_s: latency compensation, tracking and memory are off."""
 
 
 @dataclass(frozen=True)
@@ -77,6 +85,9 @@ class Command:
     (before reduction). fallback_reason: why the fallback or recovery was chosen ("" else).
     predicted_violation_m: max(0, d - distance) of the sent prediction against the
     reduced cloud at the constraint distance d (m).
+    latency_s: the cloud's age at the command time (now_s - stamp_s, s; 0 without
+    stamps). odometry_age_s: the state estimate's age (now_s - odometry_stamp_s, s). The
+    prediction starts from the state propagated to the command time.
     """
 
     velocity_mps: np.ndarray
@@ -89,6 +100,8 @@ class Command:
     cloud_size: int
     fallback_reason: str = ""
     predicted_violation_m: float = 0.0
+    latency_s: float = 0.0
+    odometry_age_s: float = 0.0
 
 
 def _rot(yaw: float) -> np.ndarray:
@@ -122,6 +135,7 @@ class BackupController:
                 f"got {type(solver).__name__}"
             )
         self._solver = solver
+        self._warned_unstamped = False
         self.reset()
 
     @property
@@ -130,10 +144,13 @@ class BackupController:
         return self._solver
 
     def reset(self) -> None:
-        """Forget the warm start and the last applied input (e.g. after a pause)."""
+        """Forget the warm start, the last applied input and the pose history (e.g. after a
+        pause, or when the clock jumped backwards)."""
         n = self.config.horizon_steps
         self._warm_world = np.zeros((n, 3))  # previous solution, world-aligned
         self._last_command_world = np.zeros(3)
+        self._poses = PoseHistory()
+        self._times: StepTimes | None = None
 
     @property
     def last_command_mps(self) -> np.ndarray:
@@ -149,6 +166,9 @@ class BackupController:
         position_m: Any = None,
         yaw_rad: float = 0.0,
         time_budget_s: float | None = None,
+        stamp_s: float | None = None,
+        odometry_stamp_s: float | None = None,
+        now_s: float | None = None,
     ) -> Command:
         """Run one control step.
 
@@ -159,6 +179,12 @@ class BackupController:
           position is taken as already relative to the vehicle (world-aligned axes).
         yaw_rad: heading of the local (cloud) frame in the world frame.
         time_budget_s: overrides the configured solver time budget for this call.
+        stamp_s: the cloud's measurement time (s, monotonic clock). odometry_stamp_s: the
+          time of velocity_mps / position_m / yaw_rad (default stamp_s). now_s: the time
+          the command will be applied (default the later stamp). With stamps, the state is
+          propagated to now_s and the cloud moved into the body frame at now_s
+          (pcmpc.timing); without them the data are taken as current (a one-time warning
+          says so). A clock that runs backwards resets the history.
         Raises ValueError for malformed input (names the argument); never for a bad solve.
         """
         v_world = vector("velocity_mps", velocity_mps, 3)
@@ -170,6 +196,7 @@ class BackupController:
             points = cloud.to_points()
         else:
             points = as_cloud(cloud, "cloud")
+        cloud_size = points.shape[0]
         if points.shape[0] > self.config.cloud.max_points:
             raise ValueError(
                 f"cloud has {points.shape[0]} points, more than cloud.max_points = "
@@ -178,6 +205,14 @@ class BackupController:
         rel = wp.position_m if position_m is None else wp.position_m - vector("position_m", position_m, 3)
         if time_budget_s is not None:
             time_budget_s = positive_float("time_budget_s", time_budget_s)
+        times = None
+        if stamp_s is None:
+            if odometry_stamp_s is not None or now_s is not None:
+                raise ValueError("odometry_stamp_s and now_s need stamp_s (the cloud's measurement time)")
+            self._warn_unstamped()
+        else:
+            times = step_times(stamp_s, odometry_stamp_s, now_s)
+            v_world, rel, points = self._compensate(times, v_world, rel, points, position_m, yaw)
         R = _rot(yaw)
         to_local = R.T
         v0 = to_local @ v_world
@@ -187,7 +222,53 @@ class BackupController:
         warm = np.vstack([self._warm_world[1:], self._warm_world[-1:]]) @ to_local.T
         problem = Problem.build(self.config, v0, reference, points, previous_input_mps=u_prev)
         result = self._solver.solve(problem, warm_start=warm, time_budget_s=time_budget_s)
-        return self._decide(problem, result, R, points.shape[0])
+        cmd = self._decide(problem, result, R, cloud_size)
+        if times is not None:
+            cmd = dataclasses.replace(cmd, latency_s=times.latency_s, odometry_age_s=times.odometry_age_s)
+        return cmd
+
+    # ---- time ------------------------------------------------------------------------
+    def _warn_unstamped(self) -> None:
+        if not self._warned_unstamped:
+            self._warned_unstamped = True
+            warnings.warn(
+                "BackupController.step without stamp_s: the cloud and state are taken as current "
+                "(no latency compensation, tracking or memory); pass stamp_s (and now_s) to enable them",
+                UnstampedWarning, stacklevel=3,
+            )
+
+    def _compensate(self, times: StepTimes, v_world, rel, points, position_m, yaw):
+        """State at the command time and the cloud in the body frame at that time.
+
+        Positions are taken relative to the estimate's position at odometry_s. Returns
+        (velocity (3,), waypoint relative to the vehicle at now_s (3,), cloud (P, 2))."""
+        model = self.config.model
+        u_hold = self._last_command_world
+        last = self._times
+        if last is not None and times.odometry_s < last.odometry_s:
+            self.reset()  # the clock ran backwards (a looped bag, a restarted simulation)
+            u_hold = self._last_command_world
+        self._times = times
+        p_cmd, v_cmd = propagate(model, np.zeros(3), v_world, u_hold, times.command_s - times.odometry_s)
+        # The body pose (relative to the estimate's position) when the cloud was taken.
+        yaw_cloud = yaw
+        if times.cloud_s >= times.odometry_s:
+            p_cloud, _ = propagate(model, np.zeros(3), v_world, u_hold, times.cloud_s - times.odometry_s)
+        else:
+            p_cloud = -v_world * (times.odometry_s - times.cloud_s)  # extrapolated back
+        if position_m is not None:
+            pos = np.asarray(position_m, dtype=float)
+            self._poses.add(times.odometry_s, float(pos[0]), float(pos[1]), yaw)
+            past = self._poses.at(times.cloud_s) if times.cloud_s < times.odometry_s else None
+            if past is not None:
+                p_cloud = np.array([past[0] - pos[0], past[1] - pos[1], 0.0])
+                yaw_cloud = past[2]
+        if points.shape[0] and (times.command_s != times.cloud_s or yaw_cloud != yaw):
+            # q_now = R(yaw)^T (R(yaw_cloud) q + p_cloud - p_cmd), horizontally.
+            Rc, Ru = rotation2(yaw_cloud), rotation2(yaw)
+            points = (points @ Rc.T + (p_cloud[:2] - p_cmd[:2])) @ Ru
+            points = np.ascontiguousarray(points)
+        return v_cmd, rel - p_cmd, points
 
     # ---- fallback policy -------------------------------------------------------------
     def fallback_inputs(self, velocity_local_mps: np.ndarray) -> np.ndarray:

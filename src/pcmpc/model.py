@@ -19,7 +19,7 @@ import numpy as np
 
 from .config import ModelConfig
 
-__all__ = ["discrete_matrices", "Prediction", "prediction_matrices", "simulate"]
+__all__ = ["discrete_matrices", "Prediction", "prediction_matrices", "simulate", "propagate"]
 
 
 def discrete_matrices(model: ModelConfig) -> tuple[np.ndarray, np.ndarray]:
@@ -96,4 +96,26 @@ def simulate(model: ModelConfig, v0: np.ndarray, u: np.ndarray, p0: np.ndarray |
     for k in range(u.shape[0]):
         p[k + 1] = p[k] + t * v[k]
         v[k + 1] = v[k] + alpha * (model.velocity_gain * u[k] - v[k])
+    return p, v
+
+
+def propagate(model: ModelConfig, p0: np.ndarray, v0: np.ndarray, u: np.ndarray, duration_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """The model's state after holding the input u for duration_s (latency compensation).
+
+    The interval is split into ceil(duration_s / T_s) equal forward-Euler steps of at most
+    T_s (the controller's own discretisation; a whole sample time is exactly one step of
+    the prediction). p0, v0, u: (3,) m, m/s, m/s; duration_s >= 0 (0 returns copies).
+    Returns (p, v), each (3,).
+    """
+    p = np.array(p0, dtype=float, copy=True)
+    v = np.array(v0, dtype=float, copy=True)
+    if duration_s <= 0.0:
+        return p, v
+    steps = max(1, int(np.ceil(duration_s / model.sample_time_s - 1e-9)))
+    h = duration_s / steps
+    a = h / model.time_constant_s
+    ku = model.velocity_gain * np.asarray(u, dtype=float)
+    for _ in range(steps):
+        p = p + h * v
+        v = v + a * (ku - v)
     return p, v
