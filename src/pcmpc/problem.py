@@ -53,6 +53,8 @@ __all__ = [
     "step_min_r2_kernel",
     "alm_update_kernel",
     "extra_violations_kernel",
+    "extra_count",
+    "extra_point",
     "FIRST_CONSTRAINED_STEP",
 ]
 
@@ -200,22 +202,16 @@ def cost_grad_kernel(u, ocp, pen, lists, grad, ro, with_safety):  # pragma: no c
             LP[j, 1] += gy
         # Moving obstacles (each at its predicted position for step j, with its own
         # distance) and auxiliary points (unknown-space boundary): pure penalty.
-        movers = ocp.movers
-        mdist = ocp.mover_distance_m
-        aux = ocp.aux
-        aux_counts = ocp.aux_counts
-        da = ocp.aux_distance_m
-        da2 = da * da
-        gsa = 0.5 / da if da > 0.0 else 0.0
-        for j in range(FIRST_CONSTRAINED_STEP, n + 1 if (movers.shape[1] > 0 or aux.shape[0] > 0) else 0):
+        has_extra = ocp.movers.shape[1] > 0 or ocp.aux.shape[0] > 0
+        for j in range(FIRST_CONSTRAINED_STEP, n + 1 if has_extra else 0):
             px = P[j, 0]
             py = P[j, 1]
             gx = 0.0
             gy = 0.0
-            for k in range(movers.shape[1]):
-                dx = px - movers[j, k, 0]
-                dy = py - movers[j, k, 1]
-                dk = mdist[j, k]
+            for m in range(extra_count(ocp, j)):
+                ox, oy, dk = extra_point(ocp, j, m)
+                dx = px - ox
+                dy = py - oy
                 r2 = dx * dx + dy * dy
                 if r2 < dk * dk:
                     gk = 0.5 / dk
@@ -223,15 +219,6 @@ def cost_grad_kernel(u, ocp, pen, lists, grad, ro, with_safety):  # pragma: no c
                     pen_term += w * w * inv2c
                     gx -= 2.0 * gk * w * dx
                     gy -= 2.0 * gk * w * dy
-            for i in range(aux_counts[j]):
-                dx = px - aux[i, 0]
-                dy = py - aux[i, 1]
-                r2 = dx * dx + dy * dy
-                if r2 < da2:
-                    w = c * gsa * (da2 - r2)
-                    pen_term += w * w * inv2c
-                    gx -= 2.0 * gsa * w * dx
-                    gy -= 2.0 * gsa * w * dy
             LP[j, 0] += gx
             LP[j, 1] += gy
     # Adjoint sweep: lambda_k = dl/dx_k + A^T lambda_{k+1}; dJ/du_k = B^T lambda_{k+1}.
@@ -314,27 +301,35 @@ def extra_violations_kernel(P, ocp, first_step, out):  # pragma: no cover
     """out[j - first_step] = the largest violation max(0, D - |p_j - o|) over the moving
     obstacles (D = their distance at step j) and the auxiliary points (D = aux distance),
     for the rows j >= first_step of P (N+1, 3). Returns the maximum over steps (m)."""
-    movers = ocp.movers
-    mdist = ocp.mover_distance_m
-    aux = ocp.aux
-    da = ocp.aux_distance_m
     overall = 0.0
     for j in range(first_step, P.shape[0]):
         worst = 0.0
-        px = P[j, 0]
-        py = P[j, 1]
-        for k in range(movers.shape[1]):
-            v = mdist[j, k] - np.sqrt((px - movers[j, k, 0]) ** 2 + (py - movers[j, k, 1]) ** 2)
-            if v > worst:
-                worst = v
-        for i in range(ocp.aux_counts[j]):
-            v = da - np.sqrt((px - aux[i, 0]) ** 2 + (py - aux[i, 1]) ** 2)
+        for m in range(extra_count(ocp, j)):
+            ox, oy, dk = extra_point(ocp, j, m)
+            v = dk - np.sqrt((P[j, 0] - ox) ** 2 + (P[j, 1] - oy) ** 2)
             if v > worst:
                 worst = v
         out[j - first_step] = worst
         if worst > overall:
             overall = worst
     return overall
+
+
+@nb.njit(cache=True, nogil=True, inline="always")
+def extra_count(ocp, j):  # pragma: no cover - compiled
+    """How many time-varying and auxiliary points step j is checked against: every moving
+    obstacle, and the auxiliary points within reach of step j."""
+    return ocp.movers.shape[1] + ocp.aux_counts[j]
+
+
+@nb.njit(cache=True, nogil=True, inline="always")
+def extra_point(ocp, j, m):  # pragma: no cover - compiled
+    """(x, y, distance) of step j's m-th extra point: movers first, then auxiliary points."""
+    k = ocp.movers.shape[1]
+    if m < k:
+        return ocp.movers[j, m, 0], ocp.movers[j, m, 1], ocp.mover_distance_m[j, m]
+    i = m - k
+    return ocp.aux[i, 0], ocp.aux[i, 1], ocp.aux_distance_m
 
 
 def constraint_distance_m(config: ControllerConfig) -> float:

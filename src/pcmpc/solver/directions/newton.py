@@ -44,7 +44,7 @@ import numba as nb
 import numpy as np
 
 from ...kernel_data import AUGMENTED_STATE_SIZE as _NS
-from ...problem import FIRST_CONSTRAINED_STEP, neighbour_list_at, rollout_kernel
+from ...problem import FIRST_CONSTRAINED_STEP, extra_count, extra_point, neighbour_list_at, rollout_kernel
 from .riccati import riccati_direction_kernel
 
 __all__ = ["DIRECTION_LBFGS", "DIRECTION_NEWTON", "DIRECTION_GAUSS_NEWTON", "ENTRY_DEPTH_M",
@@ -80,14 +80,7 @@ def position_hessians_kernel(u, ocp, pen, lists, ro, H2):  # pragma: no cover - 
     c = pen.c
     d2 = ocp.distance_m * ocp.distance_m
     gs = 0.5 / ocp.distance_m
-    movers = ocp.movers
-    mdist = ocp.mover_distance_m
-    aux = ocp.aux
-    aux_counts = ocp.aux_counts
-    da2 = ocp.aux_distance_m * ocp.aux_distance_m
-    gsa = 0.5 / ocp.aux_distance_m if ocp.aux_distance_m > 0.0 else 0.0
-    ka = c * 4.0 * gsa * gsa
-    has_extra = movers.shape[1] > 0 or aux.shape[0] > 0
+    has_extra = ocp.movers.shape[1] > 0 or ocp.aux.shape[0] > 0
     rollout_kernel(u, ocp.v0, ocp.dyn, P, ro.V)
     for j in range(n + 1):
         for a in range(2):
@@ -119,10 +112,10 @@ def position_hessians_kernel(u, ocp, pen, lists, ro, H2):  # pragma: no cover - 
                 curv -= 2.0 * gs * w
         if has_extra:
             # Moving obstacles and auxiliary points: the same terms with their distances.
-            for k in range(movers.shape[1]):
-                dx = px - movers[j, k, 0]
-                dy = py - movers[j, k, 1]
-                dk = mdist[j, k]
+            for m in range(extra_count(ocp, j)):
+                ox, oy, dk = extra_point(ocp, j, m)
+                dx = px - ox
+                dy = py - oy
                 r2 = dx * dx + dy * dy
                 if r2 < dk * dk:
                     gk = 0.5 / dk
@@ -133,17 +126,6 @@ def position_hessians_kernel(u, ocp, pen, lists, ro, H2):  # pragma: no cover - 
                     hxy += kk * dx * dy
                     hyy += kk * dy * dy
                     curv -= 2.0 * gk * w
-            for i in range(aux_counts[j]):
-                dx = px - aux[i, 0]
-                dy = py - aux[i, 1]
-                r2 = dx * dx + dy * dy
-                if r2 < da2:
-                    w = c * gsa * (da2 - r2)
-                    active += 1
-                    hxx += ka * dx * dx
-                    hxy += ka * dx * dy
-                    hyy += ka * dy * dy
-                    curv -= 2.0 * gsa * w
         H2[j, 0, 0, 0] = hxx
         H2[j, 0, 0, 1] = hxy
         H2[j, 0, 1, 0] = hxy
@@ -214,12 +196,7 @@ def step_cap_kernel(d, ocp, pen, lists, margin, depth, ro):  # pragma: no cover
     P = ro.P
     DP = ro.LP
     DV = ro.LV
-    movers = ocp.movers
-    mdist = ocp.mover_distance_m
-    aux = ocp.aux
-    aux_counts = ocp.aux_counts
-    da = ocp.aux_distance_m
-    has_extra = movers.shape[1] > 0 or aux.shape[0] > 0
+    has_extra = ocp.movers.shape[1] > 0 or ocp.aux.shape[0] > 0
     t = dyn[0]
     a = dyn[1]
     kv = dyn[2]
@@ -263,10 +240,9 @@ def step_cap_kernel(d, ocp, pen, lists, margin, depth, ro):  # pragma: no cover
                 tau = te
         if has_extra:
             # Moving obstacles and auxiliary points inactive at x, with their distances.
-            for k in range(movers.shape[1]):
-                tau = _entry_time(px - movers[j, k, 0], py - movers[j, k, 1], ex, ey, aa, mdist[j, k], depth, tau)
-            for i in range(aux_counts[j]):
-                tau = _entry_time(px - aux[i, 0], py - aux[i, 1], ex, ey, aa, da, depth, tau)
+            for mm in range(extra_count(ocp, j)):
+                ox, oy, dk = extra_point(ocp, j, mm)
+                tau = _entry_time(px - ox, py - oy, ex, ey, aa, dk, depth, tau)
     return tau
 
 
