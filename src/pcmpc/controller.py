@@ -32,7 +32,7 @@ from .problem import Problem
 from .solver import PenaltySolver, SolveResult, SolveStatus, Solver
 from .timing import PoseHistory, StepTimes, rotation2, step_times
 
-__all__ = ["Waypoint", "Command", "CommandStatus", "BackupController", "UnstampedWarning"]
+__all__ = ["Waypoint", "Command", "CommandStatus", "BackupController", "TrackedObstacle", "UnstampedWarning"]
 
 
 class UnstampedWarning(UserWarning):
@@ -73,6 +73,27 @@ class CommandStatus(str, enum.Enum):
 
 
 @dataclass(frozen=True)
+class TrackedObstacle:
+    """A tracked obstacle as the controller used it (perception), local frame at the
+    command time.
+
+    track_id: stable across steps while the track lives. position_m (2,), velocity_mps
+    (2,): centroid and velocity (m, m/s). radius_m: the cluster's extent (m). moving:
+    whether it is constrained as a moving obstacle (else its points stay static).
+    predicted_positions_m (N+1, 2): predicted centroid at each step's time (row j: now +
+    j T_s); predicted_radius_m (N+1,): extent plus position uncertainty at that time (m).
+    """
+
+    track_id: int
+    position_m: np.ndarray
+    velocity_mps: np.ndarray
+    radius_m: float
+    moving: bool
+    predicted_positions_m: np.ndarray
+    predicted_radius_m: np.ndarray
+
+
+@dataclass(frozen=True)
 class Command:
     """Output of one control step.
 
@@ -88,6 +109,7 @@ class Command:
     latency_s: the cloud's age at the command time (now_s - stamp_s, s; 0 without
     stamps). odometry_age_s: the state estimate's age (now_s - odometry_stamp_s, s). The
     prediction starts from the state propagated to the command time.
+    tracks: the tracked obstacles (TrackedObstacle) of this step; empty without perception.
     """
 
     velocity_mps: np.ndarray
@@ -102,6 +124,7 @@ class Command:
     predicted_violation_m: float = 0.0
     latency_s: float = 0.0
     odometry_age_s: float = 0.0
+    tracks: tuple = ()
 
 
 def _rot(yaw: float) -> np.ndarray:
