@@ -1,0 +1,67 @@
+"""Small validators shared by the perception configs and inputs (messages name the field)."""
+
+from __future__ import annotations
+
+import enum
+import math
+from typing import Any
+
+import numpy as np
+
+from .._checks import finite_float, positive_float, real_array
+
+__all__ = ["finite_float", "positive_float", "int_at_least", "choice", "stamp", "points_2d", "fraction"]
+
+
+def int_at_least(name: str, value: Any, low: int) -> int:
+    """An integer >= low; integral floats (3.0) are accepted, booleans are not."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer, float)):
+        raise ValueError(f"{name} must be an integer, got {value!r}")
+    if isinstance(value, float):
+        if not value.is_integer():
+            raise ValueError(f"{name} must be an integer, got {value!r}")
+        value = int(value)
+    if value < low:
+        raise ValueError(f"{name} must be >= {low}, got {value!r}")
+    return int(value)
+
+
+def choice(name: str, value: Any, cls: type[enum.Enum]) -> Any:
+    """``value`` as a member of the string enum ``cls``."""
+    try:
+        return cls(value)
+    except ValueError:
+        allowed = ", ".join(m.value for m in cls)
+        raise ValueError(f"{name} must be one of {allowed}, got {value!r}") from None
+
+
+def fraction(name: str, value: Any) -> float:
+    """A float in the open interval (0, 1)."""
+    out = finite_float(name, value)
+    if not 0.0 < out < 1.0:
+        raise ValueError(f"{name} must be in (0, 1), got {value!r}")
+    return out
+
+
+def stamp(name: str, value: Any) -> float:
+    """A time stamp in seconds: a finite number."""
+    if isinstance(value, str):
+        raise ValueError(f"{name} must be a number of seconds, got {value!r}")
+    out = finite_float(name, value)
+    if math.isnan(out):  # pragma: no cover - finite_float refuses NaN already
+        raise ValueError(f"{name} must not be NaN")
+    return out
+
+
+def points_2d(name: str, value: Any) -> np.ndarray:
+    """A finite (P, 2) float64 C-contiguous array (P may be 0); (P, 3) keeps x, y."""
+    arr = real_array(name, value)
+    if arr.size == 0:
+        return np.zeros((0, 2))
+    if arr.ndim != 2 or arr.shape[1] not in (2, 3):
+        raise ValueError(f"{name} must have shape (P, 2) or (P, 3), got shape {arr.shape}")
+    arr = arr[:, :2]
+    if not np.all(np.isfinite(arr)):
+        bad = int(np.count_nonzero(~np.isfinite(arr).all(axis=1)))
+        raise ValueError(f"{name} has {bad} point(s) with NaN or inf coordinates")
+    return np.ascontiguousarray(arr, dtype=float)

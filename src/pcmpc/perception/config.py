@@ -1,0 +1,235 @@
+"""Frozen, validated configuration of the perception layer; plain-data (YAML) in and out.
+
+Units are in the field names; every dataclass validates itself in ``__post_init__`` and
+raises ValueError naming the field, the value and what is allowed. The numbers and why
+they were chosen: docs/perception.md. The helpers of pcmpc.config that build dataclasses
+from dicts are private there, so the few lines are repeated here rather than imported.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import enum
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from .._checks import read_yaml
+from ._validate import choice, int_at_least, positive_float
+from .types import FieldOfView
+
+__all__ = [
+    "UnknownSpace",
+    "ClusterConfig",
+    "TrackerConfig",
+    "MemoryConfig",
+    "UnknownSpaceConfig",
+    "PerceptionConfig",
+    "load_perception_config",
+    "save_perception_config",
+]
+
+
+class UnknownSpace(str, enum.Enum):
+    """What the controller may assume about space no beam has seen (now or in memory)."""
+
+    FREE = "free"  # unseen space is free (the paper's, and today's, behaviour)
+    AVOID = "avoid"  # predicted positions must stay in observed space
+    AUTO = "auto"  # AVOID unless the field of view is the full circle, then FREE
+
+    def resolve(self, fov: FieldOfView) -> "UnknownSpace":
+        """FREE or AVOID for a sensor with field of view ``fov``."""
+        if self is UnknownSpace.AUTO:
+            return UnknownSpace.FREE if fov.is_full_circle else UnknownSpace.AVOID
+        return self
+
+
+@dataclass(frozen=True)
+class ClusterConfig:
+    """Euclidean segmentation (perception.clusters).
+
+    cluster_gap_m: points closer than this are in the same cluster (m). min_points:
+    clusters with fewer points are not tracked (single stray returns).
+    """
+
+    cluster_gap_m: float = 0.3
+    min_points: int = 3
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "cluster_gap_m", positive_float("clusters.cluster_gap_m", self.cluster_gap_m))
+        object.__setattr__(self, "min_points", int_at_least("clusters.min_points", self.min_points, 1))
+
+
+@dataclass(frozen=True)
+class TrackerConfig:
+    """Constant-velocity Kalman tracking of cluster centroids (perception.tracker).
+
+    accel_noise_mps2: sigma_a of the white acceleration driving the velocity; its spectral
+      density is q = sigma_a^2 * (1 s), so over t seconds the velocity random-walks with
+      std sigma_a * sqrt(t / 1 s) (m/s). measurement_noise_m: std of a centroid measurement
+      per axis (m). initial_speed_std_mps: prior velocity std per axis of a new track.
+    gate_chi2: Mahalanobis gate on the innovation (chi-square, 2 dof). confirm_hits: hits
+      that confirm a track. max_coast_s: a track without a hit for longer is deleted.
+    max_moving_radius_m: a track whose cluster extent (max distance from the centroid) is
+      larger is static structure (its centroid slides as the view changes).
+    moving_speed_mps, moving_chi2: a confirmed small track is moving if |v| > the speed and
+      v^T Sigma_v^-1 v > the chi-square (2 dof) threshold.
+    k_sigma: the predicted position uncertainty radius is k_sigma * sqrt(largest eigenvalue
+      of the propagated position covariance).
+    """
+
+    accel_noise_mps2: float = 0.5
+    measurement_noise_m: float = 0.05
+    initial_speed_std_mps: float = 1.5
+    gate_chi2: float = 13.8
+    confirm_hits: int = 3
+    max_coast_s: float = 1.0
+    max_moving_radius_m: float = 0.6
+    moving_speed_mps: float = 0.25
+    moving_chi2: float = 13.8
+    k_sigma: float = 2.0
+
+    def __post_init__(self) -> None:
+        o = "tracker"
+        for name in ("accel_noise_mps2", "measurement_noise_m", "initial_speed_std_mps", "gate_chi2",
+                     "max_coast_s", "max_moving_radius_m", "moving_chi2", "k_sigma"):
+            object.__setattr__(self, name, positive_float(f"{o}.{name}", getattr(self, name)))
+        object.__setattr__(self, "moving_speed_mps",
+                           positive_float(f"{o}.moving_speed_mps", self.moving_speed_mps, allow_zero=True))
+        object.__setattr__(self, "confirm_hits", int_at_least(f"{o}.confirm_hits", self.confirm_hits, 1))
+
+
+@dataclass(frozen=True)
+class MemoryConfig:
+    """Short-term memory of obstacle points and of observed regions (perception.memory,
+    perception.observed).
+
+    memory_s: how long a point / region is remembered (s). point_spacing_m: spacing of the
+      point net that bounds the memory (every remembered point is within this of a kept
+      one). max_range_m: points farther than this from the vehicle when observed are not
+      remembered (m). region_interval_s: observed regions are kept at most this often
+      (the newest is always kept), which bounds the union's cost.
+    """
+
+    memory_s: float = 3.0
+    point_spacing_m: float = 0.05
+    max_range_m: float = 10.0
+    region_interval_s: float = 0.25
+
+    def __post_init__(self) -> None:
+        o = "memory"
+        object.__setattr__(self, "memory_s", positive_float(f"{o}.memory_s", self.memory_s, allow_zero=True))
+        object.__setattr__(self, "point_spacing_m",
+                           positive_float(f"{o}.point_spacing_m", self.point_spacing_m, allow_zero=True))
+        object.__setattr__(self, "max_range_m", positive_float(f"{o}.max_range_m", self.max_range_m))
+        object.__setattr__(self, "region_interval_s",
+                           positive_float(f"{o}.region_interval_s", self.region_interval_s, allow_zero=True))
+
+
+@dataclass(frozen=True)
+class UnknownSpaceConfig:
+    """The unknown-space policy and the boundary points that express it (perception.observed).
+
+    unknown: UnknownSpace (free | avoid | auto = avoid unless the field of view is a full
+      circle). boundary_spacing_m: spacing of the boundary points (m); every point of the
+      observed/unknown boundary is within half of it of a boundary point.
+    self_radius_m: the vehicle's own disc, known free (m). max_distance_m: boundary points
+      farther than this from the vehicle are not returned (no predicted position reaches
+      them within the horizon).
+    """
+
+    unknown: UnknownSpace = UnknownSpace.AUTO
+    boundary_spacing_m: float = 0.1
+    self_radius_m: float = 0.3
+    max_distance_m: float = 6.0
+
+    def __post_init__(self) -> None:
+        o = "unknown_space"
+        object.__setattr__(self, "unknown", choice(f"{o}.unknown", self.unknown, UnknownSpace))
+        object.__setattr__(self, "boundary_spacing_m", positive_float(f"{o}.boundary_spacing_m", self.boundary_spacing_m))
+        object.__setattr__(self, "self_radius_m", positive_float(f"{o}.self_radius_m", self.self_radius_m, allow_zero=True))
+        object.__setattr__(self, "max_distance_m", positive_float(f"{o}.max_distance_m", self.max_distance_m))
+
+
+_SECTIONS = {
+    "clusters": ClusterConfig,
+    "tracker": TrackerConfig,
+    "memory": MemoryConfig,
+    "unknown_space": UnknownSpaceConfig,
+}
+
+
+@dataclass(frozen=True)
+class PerceptionConfig:
+    """Everything the perception layer needs.
+
+    time_jump_tolerance_s: a stamp earlier than the last one by more than this is a time
+    jump backwards (a looped bag, a restarted simulation): memory and tracks are reset.
+    Smaller reorderings are treated as simultaneous.
+    """
+
+    clusters: ClusterConfig = field(default_factory=ClusterConfig)
+    tracker: TrackerConfig = field(default_factory=TrackerConfig)
+    memory: MemoryConfig = field(default_factory=MemoryConfig)
+    unknown_space: UnknownSpaceConfig = field(default_factory=UnknownSpaceConfig)
+    time_jump_tolerance_s: float = 0.05
+
+    def __post_init__(self) -> None:
+        for name, cls in _SECTIONS.items():
+            value = getattr(self, name)
+            if isinstance(value, dict):
+                object.__setattr__(self, name, _from_dict(cls, value, f"perception.{name}"))
+            elif not isinstance(value, cls):
+                raise ValueError(f"perception.{name} must be a {cls.__name__} or a mapping, got {value!r}")
+        object.__setattr__(self, "time_jump_tolerance_s",
+                           positive_float("perception.time_jump_tolerance_s", self.time_jump_tolerance_s,
+                                          allow_zero=True))
+
+    def replace(self, **changes: Any) -> "PerceptionConfig":
+        """A copy with some top-level fields replaced (validated again)."""
+        return dataclasses.replace(self, **changes)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain-data form (floats, ints, strings), the YAML schema."""
+        return _to_plain(self)
+
+    @classmethod
+    def from_dict(cls, data: Any) -> "PerceptionConfig":
+        """Build from the plain-data form; missing keys take defaults, unknown keys are refused."""
+        return _from_dict(cls, {} if data is None else data, "perception")
+
+
+def _to_plain(obj: Any) -> Any:
+    if dataclasses.is_dataclass(obj):
+        return {f.name: _to_plain(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
+    if isinstance(obj, enum.Enum):
+        return obj.value
+    return obj
+
+
+def _from_dict(cls: type, data: Any, where: str) -> Any:
+    if not isinstance(data, dict):
+        raise ValueError(f"{where} must be a mapping, got {data!r}")
+    names = {f.name for f in dataclasses.fields(cls)}
+    unknown = sorted(set(data) - names)
+    if unknown:
+        raise ValueError(f"{where}: unknown key(s) {unknown}; allowed: {sorted(names)}")
+    return cls(**data)
+
+
+def load_perception_config(path: str | Path) -> PerceptionConfig:
+    """Read a PerceptionConfig from YAML (missing keys take defaults); ValueError names the file."""
+    path = Path(path)
+    data = read_yaml(path, "perception config")
+    try:
+        return PerceptionConfig.from_dict(data)
+    except ValueError as exc:
+        raise ValueError(f"{path}: {exc}") from None
+
+
+def save_perception_config(config: PerceptionConfig, path: str | Path) -> None:
+    """Write a PerceptionConfig as YAML (round-trips through load_perception_config)."""
+    Path(path).write_text(yaml.safe_dump(config.to_dict(), sort_keys=False))
+
