@@ -1,0 +1,144 @@
+"""Short-term memory of obstacle points: what was observed in the last ``memory_s``
+seconds, stored in the odometry frame and returned in the current body frame, so that
+obstacles that left the field of view stay constraints.
+
+Bounded size. New points that lie closer than ``point_spacing_m`` to a stored point only
+refresh that point's stamp; the others are thinned with pcmpc.cloud.reduce_cloud (range
+cull and spacing net) and stored. Stored points are therefore mutually >= spacing apart
+(their number is bounded by the area they cover, not by the scan rate), and a stored
+point is never dropped by a later thinning, only by expiry, so covering radii do not add
+up over scans. Guarantee: every point observed (not masked as moving, within
+``max_range_m`` of the vehicle) in the last memory_s seconds lies within point_spacing_m
+of a stored point whose stamp is at least its own, up to the odometry's drift between
+the two stamps. The OCP thus keeps d from the memory's points => d - point_spacing_m from
+every remembered observation (the same argument as CloudConfig.reduction_spacing_m).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from ..cloud import reduce_cloud
+from ._grid import covered_by
+from ._validate import points_2d, positive_float, stamp
+from .config import MemoryConfig
+from .types import Pose2D
+
+__all__ = ["PointMemory", "MemoryUpdate"]
+
+
+@dataclass(frozen=True)
+class MemoryUpdate:
+    """What one ``PointMemory.add`` did.
+
+    reset: the stamp jumped backwards (by more than the tolerance) and the memory was
+    cleared first. added: new points stored. refreshed: stored points whose stamp a new
+    point renewed. expired: points dropped as older than memory_s. size: points stored after.
+    """
+
+    reset: bool
+    added: int
+    refreshed: int
+    expired: int
+    size: int
+
+
+class PointMemory:
+    """Obstacle points of the last ``config.memory_s`` seconds (odometry frame, stamped)."""
+
+    def __init__(self, config: MemoryConfig | None = None, *, time_jump_tolerance_s: float = 0.05):
+        self.config = MemoryConfig() if config is None else config
+        if not isinstance(self.config, MemoryConfig):
+            raise ValueError(f"config must be a MemoryConfig, got {type(config).__name__}")
+        self.time_jump_tolerance_s = positive_float("time_jump_tolerance_s", time_jump_tolerance_s, allow_zero=True)
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget every point."""
+        self._points_odom = np.zeros((0, 2))
+        self._stamps = np.zeros(0)
+        self._last_stamp = -math.inf
+
+    def __len__(self) -> int:
+        return int(self._stamps.size)
+
+    @property
+    def points_odom_m(self) -> np.ndarray:
+        """Stored points in the odometry frame, (M, 2), metres (a copy)."""
+        return self._points_odom.copy()
+
+    @property
+    def stamps_s(self) -> np.ndarray:
+        """Stamp of each stored point (its newest observation), (M,), seconds (a copy)."""
+        return self._stamps.copy()
+
+    @property
+    def last_stamp_s(self) -> float:
+        """The newest stamp seen (-inf after a reset)."""
+        return self._last_stamp
+
+    def add(self, points_body: Any, odom_pose: Pose2D, stamp_s: float, moving_mask: Any = None) -> MemoryUpdate:
+        """Remember the obstacle points (P, 2) of the body frame observed at ``stamp_s``
+        from body pose ``odom_pose`` (T_odom_body). ``moving_mask`` (P,) bool marks points
+        of moving clusters, which are not remembered (they would smear a walker's path)."""
+        pts = points_2d("points_body", points_body)
+        if not isinstance(odom_pose, Pose2D):
+            raise ValueError(f"odom_pose must be a Pose2D, got {type(odom_pose).__name__}")
+        t = stamp("stamp_s", stamp_s)
+        if moving_mask is not None:
+            mm = np.asarray(moving_mask)
+            if mm.dtype != np.bool_ or mm.shape != (pts.shape[0],):
+                raise ValueError(f"moving_mask must be a bool array of shape ({pts.shape[0]},), "
+                                 f"got dtype {mm.dtype} shape {mm.shape}")
+            pts = pts[~mm]
+        return self.add_trusted(pts, odom_pose, t)
+
+    def add_trusted(self, pts: np.ndarray, odom_pose: Pose2D, t: float) -> MemoryUpdate:
+        """``add`` for validated input without moving points (hot path)."""
+        jumped = t < self._last_stamp - self.time_jump_tolerance_s
+        if jumped:
+            self.reset()
+        t = max(t, self._last_stamp)  # a small reordering counts as simultaneous
+        self._last_stamp = t
+        expired = self._expire(t)
+        cfg = self.config
+        near = pts[(pts[:, 0] ** 2 + pts[:, 1] ** 2) <= cfg.max_range_m * cfg.max_range_m]
+        new_odom = odom_pose.apply(near)
+        refreshed = 0
+        if cfg.point_spacing_m > 0.0 and self._stamps.size:
+            cov = covered_by(self._points_odom, new_odom, cfg.point_spacing_m)
+            hit = cov >= 0
+            if hit.any():
+                idx = np.unique(cov[hit])
+                self._stamps[idx] = t
+                refreshed = int(idx.size)
+            near = near[~hit]
+        kept, _ = reduce_cloud(near, cfg.max_range_m, cfg.point_spacing_m)
+        kept_odom = odom_pose.apply(kept)
+        self._points_odom = np.concatenate((self._points_odom, kept_odom))
+        self._stamps = np.concatenate((self._stamps, np.full(kept.shape[0], t)))
+        return MemoryUpdate(bool(jumped), int(kept.shape[0]), refreshed, expired, len(self))
+
+    def _expire(self, now: float) -> int:
+        alive = self._stamps >= now - self.config.memory_s
+        dropped = int(alive.size - np.count_nonzero(alive))
+        if dropped:
+            self._points_odom = self._points_odom[alive]
+            self._stamps = self._stamps[alive]
+        return dropped
+
+    def points(self, pose_now: Pose2D, stamp_s: float | None = None) -> np.ndarray:
+        """The remembered points in the current body frame (body at ``pose_now``,
+        T_odom_body), (M, 2), metres. With ``stamp_s``, points older than memory_s at
+        that time are left out (the store itself only expires on ``add``)."""
+        if not isinstance(pose_now, Pose2D):
+            raise ValueError(f"pose_now must be a Pose2D, got {type(pose_now).__name__}")
+        pts, stamps = self._points_odom, self._stamps
+        if stamp_s is not None:
+            keep = stamps >= stamp("stamp_s", stamp_s) - self.config.memory_s
+            pts = pts[keep]
+        return pose_now.inverse().apply(pts)
