@@ -308,8 +308,9 @@ class ObservedMemory:
     """The union of the regions observed in the last ``memory_s`` seconds, each stored with
     the odometry pose of the body when it was observed, queried in the current body frame.
 
-    A region is kept at most every ``region_interval_s`` (the newest replaces the previous
-    newest within the interval); the current self disc always belongs to the union.
+    Regions are retained at least ``region_interval_s`` apart (a new region replaces the
+    newest one while that is less than the interval after its predecessor), so the
+    newest region is always the latest; the current self disc always belongs to the union.
     """
 
     def __init__(self, config: MemoryConfig | None = None, *, time_jump_tolerance_s: float = 0.05):
@@ -349,7 +350,9 @@ class ObservedMemory:
         self._last_stamp = t
         entry = _Stored(t, odom_pose, region)
         st = self._stored
-        if len(st) >= 2 and t - st[-2].stamp_s < self.config.region_interval_s:
+        # the newest entry is provisional until it is region_interval_s after the one
+        # before it: retained regions are >= the interval apart, the newest is current
+        if len(st) >= 2 and st[-1].stamp_s - st[-2].stamp_s < self.config.region_interval_s:
             st[-1] = entry
         else:
             st.append(entry)
