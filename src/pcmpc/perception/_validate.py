@@ -10,7 +10,7 @@ import numpy as np
 
 from .._checks import finite_float, positive_float, real_array
 
-__all__ = ["finite_float", "positive_float", "int_at_least", "choice", "stamp", "points_2d", "fraction"]
+__all__ = ["real", "finite_float", "positive_float", "int_at_least", "choice", "stamp", "points_2d", "fraction"]
 
 
 def int_at_least(name: str, value: Any, low: int) -> int:
@@ -41,6 +41,13 @@ def fraction(name: str, value: Any) -> float:
     if not 0.0 < out < 1.0:
         raise ValueError(f"{name} must be in (0, 1), got {value!r}")
     return out
+
+
+def real(name: str, value: Any) -> float:
+    """A finite float; strings are refused (float("1") would accept them silently)."""
+    if isinstance(value, (str, bytes)):
+        raise ValueError(f"{name} must be a number, got {value!r}")
+    return finite_float(name, value)
 
 
 def stamp(name: str, value: Any) -> float:

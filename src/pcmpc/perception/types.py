@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 
 from ..cloud import LaserScan
-from ._validate import finite_float, points_2d, positive_float, stamp, real_array
+from ._validate import finite_float, points_2d, positive_float, real, real_array, stamp
 
 __all__ = ["Pose2D", "Odometry", "FieldOfView", "Measurement", "wrap_angle"]
 
@@ -44,7 +44,7 @@ class Pose2D:
 
     def __post_init__(self) -> None:
         for name in ("x_m", "y_m", "yaw_rad"):
-            object.__setattr__(self, name, finite_float(f"pose.{name}", getattr(self, name)))
+            object.__setattr__(self, name, real(f"pose.{name}", getattr(self, name)))
 
     @classmethod
     def from_array(cls, value: Any, name: str = "pose") -> "Pose2D":
