@@ -80,7 +80,7 @@ class TrackerConfig:
       of the propagated position covariance).
     """
 
-    accel_noise_mps2: float = 0.5
+    accel_noise_mps2: float = 0.25
     measurement_noise_m: float = 0.05
     initial_speed_std_mps: float = 1.5
     gate_chi2: float = 13.8
@@ -88,7 +88,7 @@ class TrackerConfig:
     max_coast_s: float = 1.0
     max_moving_radius_m: float = 0.6
     moving_speed_mps: float = 0.25
-    moving_chi2: float = 13.8
+    moving_chi2: float = 9.21
     k_sigma: float = 2.0
 
     def __post_init__(self) -> None:
