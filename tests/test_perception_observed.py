@@ -11,7 +11,7 @@ from hypothesis import strategies as st
 from scipy.spatial import cKDTree
 
 from pcmpc.cloud import LaserScan
-from pcmpc.perception import FieldOfView, ObservedMemory, ObservedRegion, Pose2D, SectorKind
+from pcmpc.perception import FieldOfView, MemoryConfig, ObservedMemory, ObservedRegion, Pose2D, SectorKind
 
 # Probe length off the boundary: far above rounding of coordinates of a few metres
 # (~1e-15 relative) and far below the smallest feature a random scan makes (a beam sector
@@ -226,7 +226,7 @@ def test_max_distance_and_return_arcs():
 @given(seed=st.integers(0, 2**32 - 1))
 def test_region_memory_union(seed):
     rng = np.random.default_rng(seed)
-    mem = ObservedMemory()
+    mem = ObservedMemory(MemoryConfig(region_interval_s=0.0))  # keep every region
     rho = float(rng.uniform(0.0, 0.4))
     spacing = float(rng.uniform(0.08, 0.4))
     regions, poses, returns = [], [], []
@@ -245,7 +245,7 @@ def test_region_memory_union(seed):
     for reg, p in zip(regions, poses):
         expect |= reg.contains(p.inverse().compose(now).apply(q), rho)
     np.testing.assert_array_equal(mem.contains(q, now, rho), expect)
-    b = mem.boundary(now, spacing, rho)
+    b = mem.boundary(now, spacing, rho, math.inf)
     contains = lambda p: mem.contains(p, now, rho)  # noqa: E731
     if len(b):
         some_in, some_out = _ball_sides(contains, b.points_m, EPS)
@@ -258,7 +258,8 @@ def test_region_memory_union(seed):
 def test_region_memory_expiry_interval_and_time_jump():
     scan = LaserScan(np.full(90, np.inf), -math.pi / 4, math.pi / 180, 0.0, 5.0)
     region = ObservedRegion.from_scan(scan)
-    mem = ObservedMemory()  # memory_s 3.0, region_interval_s 0.25
+    cfg = MemoryConfig(memory_s=3.0, region_interval_s=0.25)
+    mem = ObservedMemory(cfg)
     for k in range(40):
         assert mem.add(region, Pose2D(0.1 * k, 0, 0), 0.1 * k) is False
     st_ = mem.stamps_s
@@ -278,3 +279,38 @@ def test_boundary_arguments_are_validated(bad, needle):
     region = ObservedRegion.from_scan(LaserScan([1.0, 2.0], 0.0, 0.1, 0.0, 5.0))
     with pytest.raises(ValueError, match=needle):
         region.boundary(**bad)
+
+
+@settings(max_examples=15, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 2**32 - 1))
+def test_region_memory_incremental_union_through_expiry_and_replacement(seed):
+    # Many scans with retention every 0.25 s and a 1 s memory: regions are replaced,
+    # promoted and expire; the incrementally kept boundary must still be the union's.
+    rng = np.random.default_rng(seed)
+    rho, spacing = 0.3, float(rng.uniform(0.1, 0.3))
+    mem = ObservedMemory(MemoryConfig(memory_s=1.0, region_interval_s=0.25))
+    pose = Pose2D()
+    returns = []
+    for k in range(int(rng.integers(8, 25))):
+        scan = _random_scan(rng)
+        mem.add(ObservedRegion.from_scan(scan), pose, 0.1 * k)
+        returns.append(pose.apply(_returns_body(scan, FieldOfView.from_scan(scan), Pose2D())))
+        pose = pose.compose(Pose2D(*rng.uniform(-0.15, 0.3, 2), rng.uniform(-0.3, 0.3)))
+        if rng.random() < 0.3:
+            mem.boundary(pose, spacing, rho, math.inf)  # queries in between must not matter
+    now = pose
+    contains = lambda p: mem.contains(p, now, rho)  # noqa: E731
+    b = mem.boundary(now, spacing, rho, math.inf)
+    if len(b):
+        some_in, some_out = _ball_sides(contains, b.points_m, EPS)
+        assert some_in.all() and some_out.all()
+    # returns of every scan (a superset of the remembered ones: only more blockers)
+    blockers = np.vstack([b.points_m, now.inverse().apply(np.vstack(returns)), [[1e6, 1e6]]])
+    _check_crossing(rng, contains, blockers, spacing, n_paths=150)
+    # exactly the result of a memory given only the surviving regions, in one go: which
+    # samples are uncovered does not depend on the order of arrivals and departures
+    fresh = ObservedMemory(MemoryConfig(memory_s=1.0, region_interval_s=0.0))
+    for stamp_s, region, p in [(m.stamp_s, m.region, m.pose) for m in mem._all()]:
+        fresh.add(region, p, stamp_s)
+    assert len(fresh) == len(mem)
+    np.testing.assert_array_equal(fresh.boundary(now, spacing, rho, math.inf).points_m, b.points_m)

@@ -104,7 +104,14 @@ def _find(parent, i):  # pragma: no cover - compiled
 @nb.njit(cache=True, nogil=True)
 def components(points, gap):  # pragma: no cover - compiled
     """Connected components of the graph "closer than gap" (strict), labels 0..C-1 in order
-    of each component's first point. Returns (labels (P,), C)."""
+    of each component's first point. Returns (labels (P,), C).
+
+    Cells of side gap / 2 (any two points of a cell are closer than gap, so a cell is
+    joined at once) and, for each pair of cells that can hold points closer than gap
+    (index offsets up to 2: cells 3 apart are at least gap apart), a search for one such pair that
+    stops at the first hit or when the cells are already joined: dense scans (20-30 points
+    within the gap of each) cost about one test per point instead of one per neighbour.
+    """
     m = points.shape[0]
     labels = np.full(m, -1, dtype=np.int64)
     if m == 0:
@@ -113,47 +120,75 @@ def components(points, gap):  # pragma: no cover - compiled
     mask = cap - 1
     key_x = np.empty(cap, dtype=np.int64)
     key_y = np.empty(cap, dtype=np.int64)
-    head = np.full(cap, -1, dtype=np.int64)
+    cell_id = np.full(cap, -1, dtype=np.int64)
     used = np.zeros(cap, dtype=np.bool_)
-    nxt = np.full(m, -1, dtype=np.int64)
-    parent = np.arange(m)
-    inv = 1.0 / gap
+    inv = 2.0 / gap
     g2 = gap * gap
+    pc = np.empty(m, dtype=np.int64)  # cell of each point
+    cx_of = np.empty(m, dtype=np.int64)
+    cy_of = np.empty(m, dtype=np.int64)
+    n_cells = 0
     for i in range(m):
-        x = points[i, 0]
-        y = points[i, 1]
-        cx = np.int64(math.floor(x * inv))
-        cy = np.int64(math.floor(y * inv))
-        # join every earlier neighbour's component (each pair is seen once, from the later point)
-        for ddx in range(-1, 2):
-            for ddy in range(-1, 2):
-                slot = _slot(key_x, key_y, used, mask, cx + ddx, cy + ddy)
-                if not used[slot]:
-                    continue
-                k = head[slot]
-                while k >= 0:
-                    dx = x - points[k, 0]
-                    dy = y - points[k, 1]
-                    if dx * dx + dy * dy < g2:
-                        ri = _find(parent, i)
-                        rk = _find(parent, k)
-                        if ri != rk:
-                            if ri < rk:
-                                parent[rk] = ri
-                            else:
-                                parent[ri] = rk
-                    k = nxt[k]
+        cx = np.int64(math.floor(points[i, 0] * inv))
+        cy = np.int64(math.floor(points[i, 1] * inv))
         slot = _slot(key_x, key_y, used, mask, cx, cy)
         if not used[slot]:
             used[slot] = True
             key_x[slot] = cx
             key_y[slot] = cy
-        nxt[i] = head[slot]
-        head[slot] = i
-    count = 0
-    root_label = np.full(m, -1, dtype=np.int64)
+            cell_id[slot] = n_cells
+            cx_of[n_cells] = cx
+            cy_of[n_cells] = cy
+            n_cells += 1
+        pc[i] = cell_id[slot]
+    # points grouped by cell (counting sort)
+    start = np.zeros(n_cells + 1, dtype=np.int64)
     for i in range(m):
-        r = _find(parent, i)
+        start[pc[i] + 1] += 1
+    for c in range(n_cells):
+        start[c + 1] += start[c]
+    fill = start[:-1].copy()
+    order = np.empty(m, dtype=np.int64)
+    for i in range(m):
+        order[fill[pc[i]]] = i
+        fill[pc[i]] += 1
+    parent = np.arange(n_cells)
+    for c in range(n_cells):
+        for ddx in range(-2, 3):
+            for ddy in range(-2, 3):
+                qx = cx_of[c] + ddx
+                qy = cy_of[c] + ddy
+                slot = _slot(key_x, key_y, used, mask, qx, qy)
+                if not used[slot]:
+                    continue
+                d = cell_id[slot]
+                if d <= c:  # each unordered pair once (and a cell with itself is joined)
+                    continue
+                rc = _find(parent, c)
+                rd = _find(parent, d)
+                if rc == rd:
+                    continue
+                hit = False
+                for a in range(start[c], start[c + 1]):
+                    i = order[a]
+                    for b in range(start[d], start[d + 1]):
+                        k = order[b]
+                        dx = points[i, 0] - points[k, 0]
+                        dy = points[i, 1] - points[k, 1]
+                        if dx * dx + dy * dy < g2:
+                            hit = True
+                            break
+                    if hit:
+                        break
+                if hit:
+                    if rc < rd:
+                        parent[rd] = rc
+                    else:
+                        parent[rc] = rd
+    count = 0
+    root_label = np.full(n_cells, -1, dtype=np.int64)
+    for i in range(m):
+        r = _find(parent, pc[i])
         if root_label[r] < 0:
             root_label[r] = count
             count += 1

@@ -25,15 +25,15 @@ def sector_radius(u, rel, radius, closed):  # pragma: no cover - compiled
         return -1.0
     if u > rel[k_max]:
         return -1.0
-    lo = 0
-    hi = k_max - 1
-    # largest k with rel[k] <= u
-    while lo < hi:
-        mid = (lo + hi + 1) // 2
-        if rel[mid] <= u:
-            lo = mid
-        else:
-            hi = mid - 1
+    # largest k with rel[k] <= u: a guess from uniform sectors (a scan's are), then a walk
+    span = rel[k_max]
+    lo = int(u / span * k_max) if span > 0.0 else 0
+    if lo > k_max - 1:
+        lo = k_max - 1
+    while lo > 0 and rel[lo] > u:
+        lo -= 1
+    while lo < k_max - 1 and rel[lo + 1] <= u:
+        lo += 1
     r = radius[lo]
     if u == rel[lo]:
         if lo > 0:
@@ -235,6 +235,35 @@ def _circle_hits_segment(ux, uy, t0, t1, ox, oy, rho, hits, nh):  # pragma: no c
 @nb.njit(cache=True, nogil=True)
 def boundary_sensor(e0, rel, radius, arc_mode, beam, closed, ox, oy, rho, spacing,
                     buf_p, buf_n, buf_c, hits):  # pragma: no cover - compiled
+    count = _boundary_sensor(e0, rel, radius, arc_mode, beam, closed, ox, oy, rho, spacing, buf_p, buf_n, buf_c, hits)
+    return count
+
+
+@nb.njit(cache=True, nogil=True)
+def boundary_body(e0, rel, radius, arc_mode, beam, closed, tx, ty, yaw, rho, spacing,
+                  buf_p, buf_n, buf_c, hits):  # pragma: no cover - compiled
+    """boundary_sensor for a sensor at pose (tx, ty, yaw) in the body frame, with the self
+    disc around the body origin; the samples are returned in the body frame."""
+    c = math.cos(yaw)
+    s = math.sin(yaw)
+    ox = -(c * tx + s * ty)  # the body origin in the sensor frame
+    oy = s * tx - c * ty
+    m = _boundary_sensor(e0, rel, radius, arc_mode, beam, closed, ox, oy, rho, spacing, buf_p, buf_n, buf_c, hits)
+    for i in range(m):
+        x = buf_p[i, 0]
+        y = buf_p[i, 1]
+        buf_p[i, 0] = c * x - s * y + tx
+        buf_p[i, 1] = s * x + c * y + ty
+        x = buf_n[i, 0]
+        y = buf_n[i, 1]
+        buf_n[i, 0] = c * x - s * y
+        buf_n[i, 1] = s * x + c * y
+    return m
+
+
+@nb.njit(cache=True, nogil=True)
+def _boundary_sensor(e0, rel, radius, arc_mode, beam, closed, ox, oy, rho, spacing,
+                     buf_p, buf_n, buf_c, hits):  # pragma: no cover - compiled
     """Sample the boundary of (sector region) U (disc |x - o| <= rho) minus the obstacle
     arcs that their return covers, in the sensor frame. Returns the number of samples
     written to buf_p (points), buf_n (outward unit normals), buf_c (piece endpoints).
@@ -324,35 +353,40 @@ def boundary_sensor(e0, rel, radius, arc_mode, beam, closed, ox, oy, rho, spacin
 
 
 @nb.njit(cache=True, nogil=True)
-def union_uncovered(points, normals, owner, rel_pose, sensor_pose, e0, rel_flat, rad_flat, offs, closed,
-                    rho, eps, keep):  # pragma: no cover - compiled
-    """keep[i] = the point just outside sample i (points[i] + eps * normals[i], current
-    body frame) lies in no region of the union other than owner[i] (-1: the current disc),
-    nor in the current disc unless it is the owner. rel_pose[r] = (x, y, yaw) of the
-    current body in region r's body frame; sensor_pose[r] that region's sensor in its body."""
-    n_reg = rel_pose.shape[0]
+def cover_index(points, normals, owner, frame_pose, sensor_pose, e0, rel_flat, rad_flat, offs, closed, uids,
+                rho, eps, out):  # pragma: no cover - compiled
+    """out[i] = uid of a region covering the probe points[i] + eps * normals[i] (the point
+    just outside sample i), or -1. Regions are tried newest (last) first, the one whose uid
+    is owner[i] is skipped. frame_pose[r] = (x, y, yaw) of T_regionbody_frame (the frame of
+    the points into region r's body frame); sensor_pose[r] = that region's T_body_sensor;
+    each region includes its own self disc of radius rho around its body origin."""
+    n_reg = frame_pose.shape[0]
     rho2 = rho * rho
+    # trig hoisted out of the point loop (it dominated the cost)
+    tr = np.empty((n_reg, 4))
+    for r in range(n_reg):
+        tr[r, 0] = math.cos(frame_pose[r, 2])
+        tr[r, 1] = math.sin(frame_pose[r, 2])
+        tr[r, 2] = math.cos(sensor_pose[r, 2])
+        tr[r, 3] = math.sin(sensor_pose[r, 2])
     for i in range(points.shape[0]):
         qx = points[i, 0] + eps * normals[i, 0]
         qy = points[i, 1] + eps * normals[i, 1]
-        covered = owner[i] != -1 and qx * qx + qy * qy <= rho2
-        r = n_reg - 1  # newest first: it covers most of what the older ones saw
-        while not covered and r >= 0:
-            if r != owner[i]:
-                c = math.cos(rel_pose[r, 2])
-                s = math.sin(rel_pose[r, 2])
-                bx = c * qx - s * qy + rel_pose[r, 0]
-                by = s * qx + c * qy + rel_pose[r, 1]
-                if bx * bx + by * by <= rho2:
-                    covered = True
-                else:
-                    cs = math.cos(sensor_pose[r, 2])
-                    ss = math.sin(sensor_pose[r, 2])
-                    dx = bx - sensor_pose[r, 0]
-                    dy = by - sensor_pose[r, 1]
-                    a = offs[r]
-                    b = offs[r + 1]
-                    covered = in_sensor_region(cs * dx + ss * dy, -ss * dx + cs * dy, e0[r],
-                                               rel_flat[a + r:b + r + 1], rad_flat[a:b], closed[r])
-            r -= 1
-        keep[i] = not covered
+        found = -1
+        for r in range(n_reg - 1, -1, -1):
+            if uids[r] == owner[i]:
+                continue
+            bx = tr[r, 0] * qx - tr[r, 1] * qy + frame_pose[r, 0]
+            by = tr[r, 1] * qx + tr[r, 0] * qy + frame_pose[r, 1]
+            if bx * bx + by * by <= rho2:
+                found = uids[r]
+                break
+            dx = bx - sensor_pose[r, 0]
+            dy = by - sensor_pose[r, 1]
+            a = offs[r]
+            b = offs[r + 1]
+            if in_sensor_region(tr[r, 2] * dx + tr[r, 3] * dy, -tr[r, 3] * dx + tr[r, 2] * dy, e0[r],
+                                rel_flat[a + r:b + r + 1], rad_flat[a:b], closed[r]):
+                found = uids[r]
+                break
+        out[i] = found

@@ -116,7 +116,7 @@ class MemoryConfig:
     memory_s: float = 3.0
     point_spacing_m: float = 0.05
     max_range_m: float = 10.0
-    region_interval_s: float = 0.25
+    region_interval_s: float = 0.5
 
     def __post_init__(self) -> None:
         o = "memory"

@@ -43,7 +43,7 @@ from ..cloud import LaserScan
 from . import _region_kernels as K
 from ._grid import net_mask
 from ._validate import points_2d, positive_float, stamp
-from .config import MemoryConfig
+from .config import MemoryConfig, UnknownSpaceConfig
 from .types import FULL_CIRCLE_SLACK_RAD, TWO_PI, FieldOfView, Pose2D
 
 __all__ = ["ObservedRegion", "Boundary", "ObservedMemory", "SectorKind"]
@@ -125,6 +125,8 @@ class ObservedRegion:
         object.__setattr__(self, "kinds", k)
         object.__setattr__(self, "beam_rad", b)
         object.__setattr__(self, "closed", bool(self.closed))
+        object.__setattr__(self, "_widths", np.diff(e))
+        object.__setattr__(self, "_return_mode", np.where(k == SectorKind.RETURN, 1, 0).astype(np.int8))
 
     # ---- construction ----------------------------------------------------------------
     @classmethod
@@ -276,32 +278,46 @@ class ObservedRegion:
 
     def _boundary(self, s: float, rho: float, cap_m: float) -> Boundary:
         r = np.minimum(self.radii_m, cap_m)
-        arc_mode = np.where(self.kinds == SectorKind.RETURN, 1, 0).astype(np.int8)
+        arc_mode = self._return_mode.copy()
         arc_mode[self.radii_m >= cap_m] = 2  # capped arcs lie beyond the distance asked for
-        n = r.size
-        widths = np.diff(self.edges_rad)
         rr = np.maximum(r, 0.0)
-        steps = np.abs(np.diff(np.concatenate(([rr[-1] if (self.closed and n) else 0.0], rr, [0.0]))))
-        total = float(np.sum(rr * widths) + steps.sum() + TWO_PI * rho)
-        pieces = 2 * n + 2
-        cap = int(total / s) + 8 * pieces + 16
+        n = r.size
+        # capacity: every piece's length / s plus 4 samples per piece (2 parts of
+        # ceil(L / s) + 1 each), the self disc's circle plus 2 per crossing (<= 2 per piece)
+        length = float(rr @ self._widths + np.abs(np.diff(rr)).sum()) + (rr[0] + rr[-1] if n else 0.0)
+        cap = int((length + TWO_PI * rho) / s) + 16 * n + 32
         buf_p = np.empty((cap, 2))
         buf_n = np.empty((cap, 2))
         buf_c = np.empty(cap, dtype=np.bool_)
-        hits = np.empty(2 * pieces + 4)
-        o = self.sensor_pose.inverse()  # the body origin in the sensor frame
-        m = K.boundary_sensor(self.start_rad, self.edges_rad, r, arc_mode, self.beam_rad,
-                              self.closed, o.x_m, o.y_m, rho, s, buf_p, buf_n, buf_c, hits)
-        pts = self.sensor_pose.apply(buf_p[:m])
-        nrm = self.sensor_pose.rotate(buf_n[:m])
-        return Boundary(pts, nrm, buf_c[:m].copy(), s)
+        hits = np.empty(4 * n + 8)
+        p = self.sensor_pose
+        m = K.boundary_body(self.start_rad, self.edges_rad, r, arc_mode, self.beam_rad, self.closed,
+                            p.x_m, p.y_m, p.yaw_rad, rho, s, buf_p, buf_n, buf_c, hits)
+        return Boundary(buf_p[:m].copy(), buf_n[:m].copy(), buf_c[:m].copy(), s)
 
 
 @dataclass
-class _Stored:
+class _Member:
+    """A remembered region with its boundary samples in the odometry frame and, per sample,
+    which other member covers the sample's outside (-1: none, it is on the union's
+    boundary as far as the stored members go)."""
+
+    uid: int
     stamp_s: float
     pose: Pose2D  # T_odom_body at the measurement
     region: ObservedRegion
+    cap_m: float = 0.0  # sectors capped at this range from the sensor when sampled
+    pts: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+    nrm: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+    cover: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+
+
+#: the probe steps off the boundary by a length far above rounding (1e-12 m at 10 m) and
+#: far below any feature of a region (a beam sector is > 1 mm wide at 1 m)
+PROBE_M = 1e-7
+#: members are sampled out to max_distance_m plus this from where they were observed; a
+#: member is sampled again (farther) once the vehicle has moved beyond it
+CAP_MARGIN_M = 2.0
 
 
 class ObservedMemory:
@@ -311,28 +327,48 @@ class ObservedMemory:
     Regions are retained at least ``region_interval_s`` apart (a new region replaces the
     newest one while that is less than the interval after its predecessor), so the
     newest region is always the latest; the current self disc always belongs to the union.
+
+    The union's boundary is kept incrementally: coverage between stored regions does not
+    depend on where the vehicle is now, so each member's samples carry the member that
+    covers them, updated when a region arrives (its samples against the others, the
+    others' uncovered samples against it) or leaves (the samples it covered are checked
+    again). A query only transforms the uncovered samples and closes them around the
+    current self disc. ``unknown_space`` gives the default spacing, self radius and
+    distance of the boundary queries (a query with other values re-samples every member).
     """
 
-    def __init__(self, config: MemoryConfig | None = None, *, time_jump_tolerance_s: float = 0.05):
+    def __init__(self, config: MemoryConfig | None = None, unknown_space: UnknownSpaceConfig | None = None, *,
+                 time_jump_tolerance_s: float = 0.05):
         self.config = MemoryConfig() if config is None else config
         if not isinstance(self.config, MemoryConfig):
             raise ValueError(f"config must be a MemoryConfig, got {type(config).__name__}")
+        self.unknown_space = UnknownSpaceConfig() if unknown_space is None else unknown_space
+        if not isinstance(self.unknown_space, UnknownSpaceConfig):
+            raise ValueError(f"unknown_space must be an UnknownSpaceConfig, got {type(unknown_space).__name__}")
         self.time_jump_tolerance_s = positive_float("time_jump_tolerance_s", time_jump_tolerance_s, allow_zero=True)
-        self._stored: list[_Stored] = []
+        us = self.unknown_space
+        self._key = (us.boundary_spacing_m, us.self_radius_m, us.max_distance_m)
+        self._members: list[_Member] = []  # retained, oldest first
+        self._transient: _Member | None = None  # the newest region
+        self._next_uid = 0
         self._last_stamp = -math.inf
 
     def reset(self) -> None:
         """Forget every region."""
-        self._stored.clear()
+        self._members.clear()
+        self._transient = None
         self._last_stamp = -math.inf
 
+    def _all(self) -> list[_Member]:
+        return self._members + ([self._transient] if self._transient is not None else [])
+
     def __len__(self) -> int:
-        return len(self._stored)
+        return len(self._all())
 
     @property
     def stamps_s(self) -> np.ndarray:
         """Stamps of the stored regions, (R,), seconds, oldest first."""
-        return np.array([e.stamp_s for e in self._stored])
+        return np.array([m.stamp_s for m in self._all()])
 
     def add(self, region: ObservedRegion, odom_pose: Pose2D, stamp_s: float) -> bool:
         """Remember ``region`` observed at ``stamp_s`` from body pose ``odom_pose``
@@ -348,103 +384,180 @@ class ObservedMemory:
             self.reset()
         t = max(t, self._last_stamp)
         self._last_stamp = t
-        entry = _Stored(t, odom_pose, region)
-        st = self._stored
-        # the newest entry is provisional until it is region_interval_s after the one
-        # before it: retained regions are >= the interval apart, the newest is current
-        if len(st) >= 2 and st[-1].stamp_s - st[-2].stamp_s < self.config.region_interval_s:
-            st[-1] = entry
-        else:
-            st.append(entry)
+        st = self._members
+        # the newest region is transient until it is region_interval_s after the last
+        # retained one: then it is retained and the new one becomes the transient
+        if self._transient is not None:
+            if not st or self._transient.stamp_s - st[-1].stamp_s >= self.config.region_interval_s:
+                self._insert(self._transient, cover_known=True)
+            self._transient = None
         horizon = t - self.config.memory_s
         while st and st[0].stamp_s < horizon:
-            st.pop(0)
+            self._remove(st[0])
+        member = _Member(self._next_uid, t, odom_pose, region)
+        self._next_uid += 1
+        self._sample(member, self._key, odom_pose)
+        # the transient's samples against the retained regions (kept until it leaves)
+        member.cover = self._cover(member.pts, member.nrm, member.uid, st)
+        self._transient = member
         return jumped
 
-    def _relative(self, pose_now: Pose2D) -> list[Pose2D]:
-        """T_bodyk_bodynow for every stored region k."""
-        return [e.pose.inverse().compose(pose_now) for e in self._stored]
+    # ---- incremental coverage ------------------------------------------------------------
+    def _sample(self, m: _Member, key: tuple, pose_now: Pose2D) -> None:
+        """(Re)compute m's boundary samples (odometry frame) far enough for a query at pose_now."""
+        s, rho, dmax = key
+        sp = m.region.sensor_pose
+        need = dmax + math.hypot(pose_now.x_m - m.pose.x_m, pose_now.y_m - m.pose.y_m) + math.hypot(sp.x_m, sp.y_m) + s
+        m.cap_m = need + CAP_MARGIN_M if math.isfinite(need) else math.inf
+        b = m.region._cached_boundary(MEMBER_SPACING * s, rho, math.inf, None if math.isinf(m.cap_m) else m.cap_m)
+        m.pts = m.pose.apply(b.points_m)
+        m.nrm = m.pose.rotate(b.normals)
+        m.cover = np.full(m.pts.shape[0], -1, dtype=np.int64)
 
+    def _tables(self, members: list[_Member], frame: Pose2D | None = None):
+        """Packed region arrays of ``members`` for the kernels; frame_pose maps the points'
+        frame (odometry, or the body at ``frame`` = T_odom_frame) into each member's body."""
+        n = len(members)
+        fp = np.empty((n, 3))
+        sp = np.empty((n, 3))
+        for i, m in enumerate(members):
+            rel = m.pose.inverse() if frame is None else m.pose.inverse().compose(frame)
+            fp[i] = (rel.x_m, rel.y_m, rel.yaw_rad)
+            p = m.region.sensor_pose
+            sp[i] = (p.x_m, p.y_m, p.yaw_rad)
+        e0 = np.array([m.region.start_rad for m in members])
+        offs = np.zeros(n + 1, dtype=np.int64)
+        offs[1:] = np.cumsum([m.region.radii_m.size for m in members])
+        rel_flat = np.concatenate([m.region.edges_rad for m in members]) if n else np.zeros(0)
+        rad_flat = np.concatenate([m.region.radii_m for m in members]) if n else np.zeros(0)
+        closed = np.array([m.region.closed for m in members], dtype=np.bool_)
+        uids = np.array([m.uid for m in members], dtype=np.int64)
+        return fp, sp, e0, rel_flat, rad_flat, offs, closed, uids
+
+    def _cover(self, pts, nrm, owner: int, members: list[_Member], frame: Pose2D | None = None) -> np.ndarray:
+        out = np.full(pts.shape[0], -1, dtype=np.int64)
+        if members and pts.shape[0]:
+            own = np.full(pts.shape[0], owner, dtype=np.int64)
+            K.cover_index(np.ascontiguousarray(pts), np.ascontiguousarray(nrm), own, *self._tables(members, frame),
+                          self._key[1], PROBE_M, out)
+        return out
+
+    def _insert(self, m: _Member, cover_known: bool = False) -> None:
+        """Retain m: its samples against the retained regions (unless already done), and
+        the retained regions' uncovered samples against it."""
+        if not cover_known:
+            m.cover = self._cover(m.pts, m.nrm, m.uid, self._members)
+        for e in self._members:
+            free = np.flatnonzero(e.cover < 0)
+            if free.size:
+                e.cover[free] = self._cover(e.pts[free], e.nrm[free], e.uid, [m])
+        self._members.append(m)
+
+    def _remove(self, m: _Member) -> None:
+        """Drop a retained region; the samples it covered (the transient's too) are checked again."""
+        self._members.remove(m)
+        for e in self._all():
+            lost = np.flatnonzero(e.cover == m.uid)
+            if lost.size:
+                e.cover[lost] = self._cover(e.pts[lost], e.nrm[lost], e.uid, self._members)
+
+    @staticmethod
+    def _needs_resample(m: _Member, pose_now: Pose2D, dmax: float, s: float) -> bool:
+        sp = m.region.sensor_pose
+        need = dmax + math.hypot(pose_now.x_m - m.pose.x_m, pose_now.y_m - m.pose.y_m) + math.hypot(sp.x_m, sp.y_m) + s
+        return need > m.cap_m
+
+    def _rebuild(self, key: tuple, pose_now: Pose2D) -> None:
+        members, self._members = self._members, []
+        self._key = key
+        for m in members:
+            self._sample(m, key, pose_now)
+            self._insert(m)
+        if self._transient is not None:
+            self._resample_transient(pose_now)
+
+    def _resample_transient(self, pose_now: Pose2D) -> None:
+        m = self._transient
+        self._sample(m, self._key, pose_now)
+        m.cover = self._cover(m.pts, m.nrm, m.uid, self._members)
+
+    # ---- queries -----------------------------------------------------------------------
     def contains(self, points_body: Any, pose_now: Pose2D, self_radius_m: float = 0.0) -> np.ndarray:
         """Which points (P, 2) of the current body frame (body at ``pose_now`` in the
         odometry frame) are in the union (each region with its self disc, plus the current
         self disc). (P,) bool."""
         pts = points_2d("points_body", points_body)
-        rho = positive_float("self_radius_m", self_radius_m, allow_zero=True)
-        out = (pts[:, 0] ** 2 + pts[:, 1] ** 2) <= rho * rho
-        for rel, e in zip(self._relative(pose_now), self._stored):
-            out |= e.region._contains(rel.apply(pts), rho)
-        return out
-
-    def boundary(self, pose_now: Pose2D, spacing_m: float, self_radius_m: float = 0.0,
-                 max_distance_m: float = math.inf) -> Boundary:
-        """Samples of the union's boundary, current body frame: each region's boundary
-        samples (and the current self disc's) whose outside is covered by no other member
-        of the union. The same covering guarantee as ObservedRegion.boundary at spacing_m
-        (every boundary point within spacing_m / 2 of a sample or a return): members are
-        sampled at 0.4 spacing_m and the union thinned by a spacing net of 0.1 spacing_m.
-        A point c of the union's boundary lies on a member's piece between two samples at
-        most 0.4 s apart; where members cross, the sample on the uncovered side is kept,
-        so c is within 0.4 s of a kept sample, which is within 0.1 s of a net point. The
-        price: about 2.5 times the samples of one region of the same size."""
         if not isinstance(pose_now, Pose2D):
             raise ValueError(f"pose_now must be a Pose2D, got {type(pose_now).__name__}")
-        s = positive_float("spacing_m", spacing_m)
         rho = positive_float("self_radius_m", self_radius_m, allow_zero=True)
-        dmax = float(max_distance_m)
+        out = (pts[:, 0] ** 2 + pts[:, 1] ** 2) <= rho * rho
+        for m in self._all():
+            out |= m.region._contains(m.pose.inverse().compose(pose_now).apply(pts), rho)
+        return out
+
+    def boundary(self, pose_now: Pose2D, spacing_m: float | None = None, self_radius_m: float | None = None,
+                 max_distance_m: float | None = None) -> Boundary:
+        """Samples of the union's boundary in the current body frame (defaults from
+        ``unknown_space``): the members' samples whose outside no other member covers,
+        minus those inside the current self disc, plus the current self disc's circle where
+        no member covers it. The same covering guarantee as ObservedRegion.boundary at
+        spacing_m (every boundary point within spacing_m / 2 of a sample or a return):
+        members are sampled at 0.4 spacing_m and the union thinned by a spacing net of
+        0.1 spacing_m. A point c of the union's boundary lies on a member's piece between
+        two samples at most 0.4 s apart; where members cross, the sample on the uncovered
+        side is kept, so c is within 0.4 s of a kept sample, which is within 0.1 s of a
+        net point. The price: about 2.5 times the samples of one region of the same size.
+        The returns of the remembered scans (the point memory) complete the guarantee."""
+        if not isinstance(pose_now, Pose2D):
+            raise ValueError(f"pose_now must be a Pose2D, got {type(pose_now).__name__}")
+        s = self._key[0] if spacing_m is None else positive_float("spacing_m", spacing_m)
+        rho = self._key[1] if self_radius_m is None else positive_float("self_radius_m", self_radius_m, allow_zero=True)
+        dmax = self._key[2] if max_distance_m is None else float(max_distance_m)
         if not dmax > 0.0:
             raise ValueError(f"max_distance_m must be > 0, got {max_distance_m!r}")
-        rels = self._relative(pose_now)
-        pts_l, nrm_l, cor_l, own_l = [], [], [], []
-        for k, (rel, e) in enumerate(zip(rels, self._stored)):
-            back = rel.inverse()  # T_bodynow_bodyk
-            cap = math.inf
-            if math.isfinite(dmax):
-                # whole metres, so that the member's cached samples serve many queries
-                sp = e.region.sensor_pose
-                cap = float(math.ceil(dmax + math.hypot(rel.x_m, rel.y_m) + math.hypot(sp.x_m, sp.y_m) + s))
-            b = e.region._cached_boundary(MEMBER_SPACING * s, rho, math.inf, cap)
-            p = back.apply(b.points_m)
-            near = (p[:, 0] ** 2 + p[:, 1] ** 2) <= dmax * dmax
-            pts_l.append(p[near])
-            nrm_l.append(back.rotate(b.normals[near]))
-            cor_l.append(b.corner[near])
-            own_l.append(np.full(int(near.sum()), k, dtype=np.int64))
+        key = (s, rho, dmax)
+        if key != self._key:
+            self._rebuild(key, pose_now)
+        for m in list(self._members):
+            if self._needs_resample(m, pose_now, dmax, s):  # the vehicle moved beyond what m was sampled for
+                self._remove(m)
+                self._sample(m, key, pose_now)
+                self._insert(m)
+                self._members.sort(key=lambda e: e.uid)
+        tr = self._transient
+        if tr is not None and self._needs_resample(tr, pose_now, dmax, s):
+            self._resample_transient(pose_now)
+        ret_pts = np.concatenate([m.pts[m.cover < 0] for m in self._members] + [np.zeros((0, 2))])
+        ret_nrm = np.concatenate([m.nrm[m.cover < 0] for m in self._members] + [np.zeros((0, 2))])
+        if tr is not None and ret_pts.shape[0]:
+            # the retained regions' boundary minus what the newest region covers
+            free = self._cover(ret_pts, ret_nrm, -1, [tr]) < 0
+            ret_pts, ret_nrm = ret_pts[free], ret_nrm[free]
+        if tr is not None:
+            ret_pts = np.concatenate((ret_pts, tr.pts[tr.cover < 0]))
+            ret_nrm = np.concatenate((ret_nrm, tr.nrm[tr.cover < 0]))
+        inv = pose_now.inverse()
+        pts = inv.apply(ret_pts)
+        nrm = inv.rotate(ret_nrm)
+        probe = pts + PROBE_M * nrm
+        keep = (pts[:, 0] ** 2 + pts[:, 1] ** 2 <= dmax * dmax) & (probe[:, 0] ** 2 + probe[:, 1] ** 2 > rho * rho)
+        pts, nrm = pts[keep], nrm[keep]
+        cor = np.zeros(pts.shape[0], dtype=bool)
         if rho > 0.0:
             n = max(8, int(math.ceil(TWO_PI * rho / (MEMBER_SPACING * s))))
             a = TWO_PI * np.arange(n) / n
-            ring = np.column_stack((np.cos(a), np.sin(a)))
-            pts_l.append(rho * ring)
-            nrm_l.append(ring)
-            cor_l.append(np.zeros(n, dtype=bool))
-            own_l.append(np.full(n, -1, dtype=np.int64))
-        if not pts_l:
+            ring_n = np.column_stack((np.cos(a), np.sin(a)))
+            ring = rho * ring_n
+            free = self._cover(ring, ring_n, -1, self._all(), frame=pose_now) < 0
+            pts = np.concatenate((pts, ring[free]))
+            nrm = np.concatenate((nrm, ring_n[free]))
+            cor = np.concatenate((cor, np.zeros(int(free.sum()), dtype=bool)))
+        if pts.shape[0] == 0:
             return _empty_boundary(s)
-        pts = np.ascontiguousarray(np.concatenate(pts_l))
-        nrm = np.ascontiguousarray(np.concatenate(nrm_l))
-        cor = np.concatenate(cor_l)
-        own = np.concatenate(own_l)
-        n_reg = len(self._stored)
-        rel_pose = np.array([[r.x_m, r.y_m, r.yaw_rad] for r in rels]).reshape(n_reg, 3)
-        sen_pose = np.array([[e.region.sensor_pose.x_m, e.region.sensor_pose.y_m, e.region.sensor_pose.yaw_rad]
-                             for e in self._stored]).reshape(n_reg, 3)
-        e0 = np.array([e.region.start_rad for e in self._stored])
-        sizes = [e.region.radii_m.size for e in self._stored]
-        offs = np.concatenate(([0], np.cumsum(sizes))).astype(np.int64)
-        rel_flat = np.concatenate([e.region.edges_rad for e in self._stored]) if n_reg else np.zeros(0)
-        rad_flat = np.concatenate([e.region.radii_m for e in self._stored]) if n_reg else np.zeros(0)
-        closed = np.array([e.region.closed for e in self._stored], dtype=np.bool_)
-        keep = np.empty(pts.shape[0], dtype=np.bool_)
-        # the probe steps off the boundary by a length far above rounding (1e-12 m at
-        # 10 m) and far below any feature of a region (a beam sector is > 1 mm wide at 1 m)
-        eps = 1e-7
-        K.union_uncovered(pts, nrm, own, rel_pose, sen_pose, e0, rel_flat, rad_flat, offs, closed, rho, eps, keep)
-        pts, nrm, cor = pts[keep], nrm[keep], cor[keep]
         sel, _ = net_mask(np.ascontiguousarray(pts), NET_SPACING * s, 0)
         return Boundary(pts[sel], nrm[sel], cor[sel], s)
 
-    def boundary_points(self, pose_now: Pose2D, spacing_m: float, self_radius_m: float = 0.0,
-                        max_distance_m: float = math.inf) -> np.ndarray:
+    def boundary_points(self, pose_now: Pose2D, spacing_m: float | None = None, self_radius_m: float | None = None,
+                        max_distance_m: float | None = None) -> np.ndarray:
         """``boundary(...).points_m``: (K, 2), metres, current body frame."""
         return self.boundary(pose_now, spacing_m, self_radius_m, max_distance_m).points_m
-

@@ -126,6 +126,23 @@ def _update(x, P, z, track_of, r2):  # pragma: no cover - compiled
                 P[k, i, j] = 0.5 * (newP[i, j] + newP[j, i])
 
 
+@nb.njit(cache=True, nogil=True)
+def _propagate(pos0, vel, C, dt, q, k_sigma, pos, unc):  # pragma: no cover - compiled
+    """pos[k, j] = pos0[k] + dt[j] vel[k]; unc[k, j] = k_sigma sqrt(lambda_max) of the
+    position block of F(dt) C F(dt)^T + Q(dt)."""
+    for k in range(pos0.shape[0]):
+        for j in range(dt.shape[0]):
+            d = dt[j]
+            pos[k, j, 0] = pos0[k, 0] + d * vel[k, 0]
+            pos[k, j, 1] = pos0[k, 1] + d * vel[k, 1]
+            grow = q * d * d * d / 3.0
+            a = C[k, 0, 0] + 2.0 * d * C[k, 0, 2] + d * d * C[k, 2, 2] + grow
+            c = C[k, 1, 1] + 2.0 * d * C[k, 1, 3] + d * d * C[k, 3, 3] + grow
+            b = C[k, 0, 1] + d * (C[k, 0, 3] + C[k, 2, 1]) + d * d * C[k, 2, 3]
+            lam = 0.5 * (a + c) + math.sqrt(0.25 * (a - c) * (a - c) + b * b)
+            unc[k, j] = k_sigma * math.sqrt(max(lam, 0.0))
+
+
 @dataclass(frozen=True)
 class TrackSet:
     """The tracks after an update, odometry frame (world-aligned axes).
@@ -219,21 +236,15 @@ def predict(tracks: TrackSet, times_s: Any, body_pose: Pose2D | None = None) -> 
         raise ValueError(f"times_s must be >= the tracks' stamp {tracks.stamp_s}, got {t.min()}")
     dt = np.maximum(dt, 0.0)
     k = len(tracks)
-    pos = tracks.positions_m[:, None, :] + dt[None, :, None] * tracks.velocities_mps[:, None, :]
-    C = tracks.covariances
-    q = tracks.accel_noise_mps2 ** 2
-    d = dt[None, :]
-    grow = q * d ** 3 / 3.0
-    a = C[:, 0, 0, None] + 2.0 * d * C[:, 0, 2, None] + d * d * C[:, 2, 2, None] + grow
-    c = C[:, 1, 1, None] + 2.0 * d * C[:, 1, 3, None] + d * d * C[:, 3, 3, None] + grow
-    b = (C[:, 0, 1, None] + d * (C[:, 0, 3, None] + C[:, 2, 1, None]) + d * d * C[:, 2, 3, None])
-    lam = 0.5 * (a + c) + np.sqrt(0.25 * (a - c) ** 2 + b * b)
-    unc = tracks.k_sigma * np.sqrt(np.maximum(lam, 0.0))
+    pos = np.empty((k, t.size, 2))
+    unc = np.empty((k, t.size))
+    _propagate(tracks.positions_m, tracks.velocities_mps, tracks.covariances, dt,
+               tracks.accel_noise_mps2 ** 2, tracks.k_sigma, pos, unc)
     if body_pose is not None:
         if not isinstance(body_pose, Pose2D):
             raise ValueError(f"body_pose must be a Pose2D, got {type(body_pose).__name__}")
         pos = body_pose.inverse().apply(pos.reshape(-1, 2)).reshape(k, t.size, 2)
-    return TrackPrediction(tracks.ids.copy(), t, pos, unc.reshape(k, t.size), tracks.extent_radius_m.copy())
+    return TrackPrediction(tracks.ids.copy(), t, pos, unc, tracks.extent_radius_m.copy())
 
 
 class Tracker:
@@ -261,6 +272,7 @@ class Tracker:
         self._extent = np.zeros(0)
         self._static = np.zeros(0, dtype=bool)
         self._stamp = -math.inf
+        self._snapshot: TrackSet | None = None
 
     def __len__(self) -> int:
         return int(self._ids.size)
@@ -347,6 +359,7 @@ class Tracker:
             self._x, self._P, self._ids = self._x[alive], self._P[alive], self._ids[alive]
             self._hits, self._last_hit = self._hits[alive], self._last_hit[alive]
             self._extent, self._static = self._extent[alive], self._static[alive]
+        self._snapshot = None
         tracks = self.tracks
         moving_ids = tracks.ids[tracks.moving]
         cluster_moving = np.isin(cluster_track, moving_ids) & (cluster_track >= 0)
@@ -354,7 +367,12 @@ class Tracker:
 
     @property
     def tracks(self) -> TrackSet:
-        """The current tracks (copies), odometry frame."""
+        """The current tracks (copies, made once per update), odometry frame."""
+        if self._snapshot is None:
+            self._snapshot = self._make_snapshot()
+        return self._snapshot
+
+    def _make_snapshot(self) -> TrackSet:
         cfg = self.config
         confirmed = self._hits >= cfg.confirm_hits
         v = self._x[:, 2:].copy()
@@ -365,7 +383,7 @@ class Tracker:
             maha = (Pv[:, 1, 1] * v[:, 0] ** 2 - 2 * Pv[:, 0, 1] * v[:, 0] * v[:, 1] + Pv[:, 0, 0] * v[:, 1] ** 2) / det
         maha = np.where(det > 0, maha, 0.0)
         moving = confirmed & ~self._static & (speed > cfg.moving_speed_mps) & (maha > cfg.moving_chi2)
-        return TrackSet(
+        out = TrackSet(
             stamp_s=self._stamp,
             ids=self._ids.copy(),
             positions_m=self._x[:, :2].copy(),
@@ -380,6 +398,10 @@ class Tracker:
             accel_noise_mps2=cfg.accel_noise_mps2,
             k_sigma=cfg.k_sigma,
         )
+        for f in ("ids", "positions_m", "velocities_mps", "covariances", "extent_radius_m", "hits",
+                  "last_hit_s", "confirmed", "moving", "static_structure"):
+            getattr(out, f).setflags(write=False)  # the snapshot is shared until the next update
+        return out
 
     def predict(self, times_s: Any, body_pose: Pose2D | None = None, moving_only: bool = True) -> TrackPrediction:
         """``predict(self.tracks, ...)``, by default of the moving tracks only (the

@@ -47,6 +47,15 @@ class Pose2D:
             object.__setattr__(self, name, real(f"pose.{name}", getattr(self, name)))
 
     @classmethod
+    def _trusted(cls, x_m: float, y_m: float, yaw_rad: float) -> "Pose2D":
+        """A pose from floats known to be finite (compose / inverse: no re-validation)."""
+        pose = object.__new__(cls)
+        object.__setattr__(pose, "x_m", float(x_m))
+        object.__setattr__(pose, "y_m", float(y_m))
+        object.__setattr__(pose, "yaw_rad", float(yaw_rad))
+        return pose
+
+    @classmethod
     def from_array(cls, value: Any, name: str = "pose") -> "Pose2D":
         """From (3,) [x_m, y_m, yaw_rad]."""
         arr = real_array(name, value)
@@ -67,16 +76,17 @@ class Pose2D:
     def compose(self, other: "Pose2D") -> "Pose2D":
         """T_a_c = T_a_b (self) composed with T_b_c (other)."""
         c, s = math.cos(self.yaw_rad), math.sin(self.yaw_rad)
-        return Pose2D(
+        return Pose2D._trusted(
             self.x_m + c * other.x_m - s * other.y_m,
             self.y_m + s * other.x_m + c * other.y_m,
-            wrap_angle(self.yaw_rad + other.yaw_rad),
+            (self.yaw_rad + other.yaw_rad + math.pi) % TWO_PI - math.pi,
         )
 
     def inverse(self) -> "Pose2D":
         """T_b_a from T_a_b."""
         c, s = math.cos(self.yaw_rad), math.sin(self.yaw_rad)
-        return Pose2D(-(c * self.x_m + s * self.y_m), s * self.x_m - c * self.y_m, wrap_angle(-self.yaw_rad))
+        return Pose2D._trusted(-(c * self.x_m + s * self.y_m), s * self.x_m - c * self.y_m,
+                               (math.pi - self.yaw_rad) % TWO_PI - math.pi)
 
     def transform(self, points: Any) -> np.ndarray:
         """Points (P, 2) in frame b -> frame a, shape (P, 2), metres. Validated (finite)."""
