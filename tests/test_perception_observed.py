@@ -314,3 +314,33 @@ def test_region_memory_incremental_union_through_expiry_and_replacement(seed):
         fresh.add(region, p, stamp_s)
     assert len(fresh) == len(mem)
     np.testing.assert_array_equal(fresh.boundary(now, spacing, rho, math.inf).points_m, b.points_m)
+
+
+@pytest.mark.parametrize("empty_is_free", [False, True])
+def test_region_from_points_bins_the_field_of_view(empty_is_free):
+    # An 87 deg depth camera projected to 2D, 1 deg bins, range 0.2-8 m; points in some bins.
+    fov = FieldOfView(-math.radians(43.5), math.radians(43.5), 0.2, 8.0)
+    inc = math.radians(1.0)
+    rng = np.random.default_rng(5)
+    bearings = rng.uniform(-0.7, 0.2, 300)
+    ranges = rng.uniform(1.0, 6.0, 300)
+    pts = np.column_stack((ranges * np.cos(bearings), ranges * np.sin(bearings)))
+    region = ObservedRegion.from_points(pts, fov, inc, empty_is_free=empty_is_free)
+    assert region.radii_m.size == 87
+    # brute force: per 1 deg bin from fov.angle_min, the nearest point's range, else
+    # range_max (free) or nothing (unknown)
+    q = rng.uniform(-9, 9, (5000, 2))
+    phi, r = np.arctan2(q[:, 1], q[:, 0]), np.hypot(q[:, 0], q[:, 1])
+    bin_q = np.floor((phi - fov.angle_min_rad) / inc).astype(int)
+    bin_p = np.floor((bearings - fov.angle_min_rad) / inc).astype(int)
+    expect = np.zeros(q.shape[0], dtype=bool)
+    for b in range(87):
+        near = ranges[bin_p == b]
+        R = near.min() if near.size else (8.0 if empty_is_free else -1.0)
+        expect |= (bin_q == b) & (r <= R)
+    # bins are closed on both sides in the region; the brute force's floor puts a bearing
+    # exactly on an edge in one bin: random bearings never land exactly on one
+    np.testing.assert_array_equal(region.contains(q), expect)
+    kinds = region.kinds
+    assert (kinds == SectorKind.RETURN).sum() == len(np.unique(bin_p))
+    assert np.all(kinds[kinds != SectorKind.RETURN] == (SectorKind.FREE if empty_is_free else SectorKind.UNKNOWN))

@@ -267,3 +267,18 @@ def covered_by(seeds, queries, radius):  # pragma: no cover - compiled
             if out[j] >= 0:
                 break
     return out
+
+
+@nb.njit(cache=True, nogil=True)
+def refresh(cov, stamps, t):  # pragma: no cover - compiled
+    """Set stamps[cov[j]] = t for every covered query j (cov >= 0); returns the number of
+    distinct seeds refreshed and the (Q,) mask of uncovered queries."""
+    n = 0
+    free = np.empty(cov.shape[0], dtype=np.bool_)
+    for j in range(cov.shape[0]):
+        k = cov[j]
+        free[j] = k < 0
+        if k >= 0 and stamps[k] != t:
+            stamps[k] = t
+            n += 1
+    return n, free

@@ -18,6 +18,26 @@ TWO_PI = 2.0 * math.pi
 
 
 @nb.njit(cache=True, nogil=True)
+def classify_beams(ranges, rmin, rmax, radius, kinds):  # pragma: no cover - compiled
+    """REP 117: NaN unknown (0, radius -1); below range_min (or -inf) free to range_min (2);
+    above rmax (or +inf) free to rmax (1); else a return (3) free up to it."""
+    for i in range(ranges.shape[0]):
+        r = ranges[i]
+        if math.isnan(r):
+            radius[i] = -1.0
+            kinds[i] = 0
+        elif r < rmin:
+            radius[i] = rmin
+            kinds[i] = 2
+        elif r > rmax:
+            radius[i] = rmax
+            kinds[i] = 1
+        else:
+            radius[i] = r
+            kinds[i] = 3
+
+
+@nb.njit(cache=True, nogil=True)
 def sector_radius(u, rel, radius, closed):  # pragma: no cover - compiled
     """Radius of the region at relative bearing u in [0, 2 pi) (-1: unknown)."""
     k_max = radius.shape[0]
@@ -79,8 +99,14 @@ def contains_body(points, tx, ty, yaw, e0, rel, radius, closed, self_radius, out
 
 @nb.njit(cache=True, nogil=True)
 def _emit_line(buf_p, buf_n, buf_c, count, ax, ay, bx, by, nx, ny, spacing):  # pragma: no cover
+    """Samples of the segment a-b at most ``spacing`` apart, both ends included; returns the
+    new count, or -1 when the buffers are too small (the caller retries with larger ones)."""
+    if count < 0:
+        return -1
     length = math.hypot(bx - ax, by - ay)
     n = max(1, int(math.ceil(length / spacing)))
+    if count + n + 1 > buf_p.shape[0]:
+        return -1
     for j in range(n + 1):
         f = j / n
         buf_p[count, 0] = ax + f * (bx - ax)
@@ -95,9 +121,14 @@ def _emit_line(buf_p, buf_n, buf_c, count, ax, ay, bx, by, nx, ny, spacing):  # 
 @nb.njit(cache=True, nogil=True)
 def _emit_arc(buf_p, buf_n, buf_c, count, cx, cy, radius, a0, a1, spacing):  # pragma: no cover
     """Samples of the arc (centre c, radius, angles a0 <= a1), at most ``spacing`` apart
-    along the arc (so also as chords); the normal points away from the centre."""
+    along the arc (so also as chords); the normal points away from the centre. -1 when
+    the buffers are too small."""
+    if count < 0:
+        return -1
     length = radius * (a1 - a0)
     n = max(1, int(math.ceil(length / spacing)))
+    if count + n + 1 > buf_p.shape[0]:
+        return -1
     for j in range(n + 1):
         a = a0 + (a1 - a0) * (j / n)
         ca = math.cos(a)
@@ -240,25 +271,47 @@ def boundary_sensor(e0, rel, radius, arc_mode, beam, closed, ox, oy, rho, spacin
 
 
 @nb.njit(cache=True, nogil=True)
-def boundary_body(e0, rel, radius, arc_mode, beam, closed, tx, ty, yaw, rho, spacing,
+def boundary_body(e0, rel, radius, return_mode, beam, closed, tx, ty, yaw, rho, spacing, cap, dmax,
                   buf_p, buf_n, buf_c, hits):  # pragma: no cover - compiled
     """boundary_sensor for a sensor at pose (tx, ty, yaw) in the body frame, with the self
-    disc around the body origin; the samples are returned in the body frame."""
+    disc around the body origin, sectors capped at ``cap`` from the sensor (capped arcs
+    are not sampled: the caller passes a cap beyond dmax), samples farther than dmax from
+    the body origin dropped; samples returned in the body frame. -1: buffers too small."""
     c = math.cos(yaw)
     s = math.sin(yaw)
     ox = -(c * tx + s * ty)  # the body origin in the sensor frame
     oy = s * tx - c * ty
-    m = _boundary_sensor(e0, rel, radius, arc_mode, beam, closed, ox, oy, rho, spacing, buf_p, buf_n, buf_c, hits)
+    n = radius.shape[0]
+    r = np.empty(n)
+    mode = np.empty(n, dtype=np.int8)
+    for k in range(n):
+        if radius[k] >= cap:
+            r[k] = cap
+            mode[k] = 2
+        else:
+            r[k] = radius[k]
+            mode[k] = return_mode[k]
+    m = _boundary_sensor(e0, rel, r, mode, beam, closed, ox, oy, rho, spacing, buf_p, buf_n, buf_c, hits)
+    if m < 0:
+        return -1
+    d2 = dmax * dmax
+    out = 0
     for i in range(m):
         x = buf_p[i, 0]
         y = buf_p[i, 1]
-        buf_p[i, 0] = c * x - s * y + tx
-        buf_p[i, 1] = s * x + c * y + ty
+        bx = c * x - s * y + tx
+        by = s * x + c * y + ty
+        if bx * bx + by * by > d2:
+            continue
+        buf_p[out, 0] = bx
+        buf_p[out, 1] = by
         x = buf_n[i, 0]
         y = buf_n[i, 1]
-        buf_n[i, 0] = c * x - s * y
-        buf_n[i, 1] = s * x + c * y
-    return m
+        buf_n[out, 0] = c * x - s * y
+        buf_n[out, 1] = s * x + c * y
+        buf_c[out] = buf_c[i]
+        out += 1
+    return out
 
 
 @nb.njit(cache=True, nogil=True)
@@ -299,6 +352,8 @@ def _boundary_sensor(e0, rel, radius, arc_mode, beam, closed, ox, oy, rho, spaci
         m = _arc_outside_disc(r, a0, a1, ox, oy, rho, parts)
         for j in range(m):
             count = _emit_arc(buf_p, buf_n, buf_c, count, 0.0, 0.0, r, parts[j, 0], parts[j, 1], spacing)
+        if count < 0:
+            return -1
     # radial edges: edge j sits at rel[j], between sector j - 1 and sector j
     n_edges = k_max + 1 if k_max > 0 else 0
     for j in range(n_edges):
@@ -333,6 +388,8 @@ def _boundary_sensor(e0, rel, radius, arc_mode, beam, closed, ox, oy, rho, spaci
         for i in range(m):
             count = _emit_line(buf_p, buf_n, buf_c, count, parts[i, 0] * ux, parts[i, 0] * uy,
                                parts[i, 1] * ux, parts[i, 1] * uy, nx, ny, spacing)
+        if count < 0:
+            return -1
     if rho <= 0.0:
         return count
     # the disc's circle outside the region

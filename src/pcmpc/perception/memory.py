@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 
 from ..cloud import reduce_cloud
-from ._grid import covered_by
+from ._grid import covered_by, refresh
 from ._validate import points_2d, positive_float, stamp
 from .config import MemoryConfig
 from .types import Pose2D
@@ -109,19 +109,17 @@ class PointMemory:
         near = pts[(pts[:, 0] ** 2 + pts[:, 1] ** 2) <= cfg.max_range_m * cfg.max_range_m]
         new_odom = odom_pose.apply(near)
         refreshed = 0
-        if cfg.point_spacing_m > 0.0 and self._stamps.size:
+        if cfg.point_spacing_m > 0.0 and self._stamps.size and near.shape[0]:
             cov = covered_by(self._points_odom, new_odom, cfg.point_spacing_m)
-            hit = cov >= 0
-            if hit.any():
-                idx = np.unique(cov[hit])
-                self._stamps[idx] = t
-                refreshed = int(idx.size)
-            near = near[~hit]
+            refreshed, free = refresh(cov, self._stamps, t)
+            near = near[free]
+        if near.shape[0] == 0:
+            return MemoryUpdate(bool(jumped), 0, int(refreshed), expired, len(self))
         kept, _ = reduce_cloud(near, cfg.max_range_m, cfg.point_spacing_m)
         kept_odom = odom_pose.apply(kept)
         self._points_odom = np.concatenate((self._points_odom, kept_odom))
         self._stamps = np.concatenate((self._stamps, np.full(kept.shape[0], t)))
-        return MemoryUpdate(bool(jumped), int(kept.shape[0]), refreshed, expired, len(self))
+        return MemoryUpdate(bool(jumped), int(kept.shape[0]), int(refreshed), expired, len(self))
 
     def _expire(self, now: float) -> int:
         alive = self._stamps >= now - self.config.memory_s

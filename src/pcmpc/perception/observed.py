@@ -128,6 +128,21 @@ class ObservedRegion:
         object.__setattr__(self, "_widths", np.diff(e))
         object.__setattr__(self, "_return_mode", np.where(k == SectorKind.RETURN, 1, 0).astype(np.int8))
 
+    @classmethod
+    def _trusted(cls, start, edges, radii, kinds, beam, closed, sensor_pose) -> "ObservedRegion":
+        """A region from arrays built here (the per-scan path: no re-validation)."""
+        out = object.__new__(cls)
+        for name, a in (("edges_rad", edges), ("radii_m", radii), ("kinds", kinds), ("beam_rad", beam)):
+            a.setflags(write=False)
+            object.__setattr__(out, name, a)
+        object.__setattr__(out, "start_rad", start)
+        object.__setattr__(out, "closed", bool(closed))
+        object.__setattr__(out, "sensor_pose", sensor_pose)
+        object.__setattr__(out, "_cache", {})
+        object.__setattr__(out, "_widths", np.diff(edges))
+        object.__setattr__(out, "_return_mode", np.where(kinds == SectorKind.RETURN, 1, 0).astype(np.int8))
+        return out
+
     # ---- construction ----------------------------------------------------------------
     @classmethod
     def from_scan(cls, scan: LaserScan, fov: FieldOfView | None = None, sensor_pose: Pose2D = Pose2D()) -> "ObservedRegion":
@@ -140,18 +155,9 @@ class ObservedRegion:
         if fov is None:
             fov = FieldOfView.from_scan(scan)
         r = scan.ranges_m
-        rmin = scan.range_min_m
-        rmax = min(scan.range_max_m, fov.range_max_m)
-        radius = np.full(r.shape, -1.0)
-        kinds = np.zeros(r.shape, dtype=np.int8)
-        with np.errstate(invalid="ignore"):
-            nan = np.isnan(r)
-            short = ~nan & (r < rmin)
-            free = ~nan & ~short & (r > rmax)
-            ret = ~nan & ~short & ~free
-        radius[short], kinds[short] = rmin, SectorKind.SHORT
-        radius[free], kinds[free] = rmax, SectorKind.FREE
-        radius[ret], kinds[ret] = r[ret], SectorKind.RETURN
+        radius = np.empty(r.shape)
+        kinds = np.empty(r.shape, dtype=np.int8)
+        K.classify_beams(r, scan.range_min_m, min(scan.range_max_m, fov.range_max_m), radius, kinds)
         inc = scan.angle_increment_rad
         beam = scan.angle_min_rad + inc * np.arange(r.size)
         return cls._build(scan.angle_min_rad - 0.5 * inc, inc, radius, kinds, beam, fov, sensor_pose)
@@ -204,7 +210,7 @@ class ObservedRegion:
             if closed:
                 edges = edges.copy()
                 edges[-1] = TWO_PI
-            return cls(float(lo), edges, r, k, b, closed, sensor_pose)
+            return cls._trusted(float(lo), edges, r, k, b, closed, sensor_pose)
         if not fov.is_full_circle:
             a = (fov.angle_min_rad - lo) % TWO_PI
             for start in (a - TWO_PI, a):
@@ -257,43 +263,38 @@ class ObservedRegion:
         are first capped at ``cap_m`` from the sensor (default: just beyond dmax from the
         body): the capped region has the same boundary within dmax of the body, and far
         arcs (30 m of range_max) are never sampled."""
-        if cap_m is None and math.isfinite(dmax):
-            cap_m = dmax + math.hypot(self.sensor_pose.x_m, self.sensor_pose.y_m) + s
-        key = (s, rho, cap_m)
-        full = self._cache.get(key)
-        if full is None:
-            full = self._boundary(s, rho, math.inf if cap_m is None else cap_m)
-            if len(self._cache) >= 4:  # a few (spacing, radius, cap) triples are in use at a time
+        if cap_m is None:
+            cap_m = dmax + math.hypot(self.sensor_pose.x_m, self.sensor_pose.y_m) + s if math.isfinite(dmax) else math.inf
+        key = (s, rho, dmax, cap_m)
+        out = self._cache.get(key)
+        if out is None:
+            out = self._boundary(s, rho, cap_m, dmax)
+            if len(self._cache) >= 4:  # a few (spacing, radius, distance, cap) are in use at a time
                 self._cache.clear()
-            self._cache[key] = full
-        if math.isinf(dmax) or len(full) == 0:
-            return full
-        near = (full.points_m[:, 0] ** 2 + full.points_m[:, 1] ** 2) <= dmax * dmax
-        return Boundary(full.points_m[near], full.normals[near], full.corner[near], s)
+            self._cache[key] = out
+        return out
 
     def boundary_points(self, spacing_m: float, self_radius_m: float = 0.0,
                         max_distance_m: float = math.inf) -> np.ndarray:
         """``boundary(...).points_m``: (K, 2), metres, body frame."""
         return self.boundary(spacing_m, self_radius_m, max_distance_m).points_m
 
-    def _boundary(self, s: float, rho: float, cap_m: float) -> Boundary:
-        r = np.minimum(self.radii_m, cap_m)
-        arc_mode = self._return_mode.copy()
-        arc_mode[self.radii_m >= cap_m] = 2  # capped arcs lie beyond the distance asked for
-        rr = np.maximum(r, 0.0)
-        n = r.size
-        # capacity: every piece's length / s plus 4 samples per piece (2 parts of
-        # ceil(L / s) + 1 each), the self disc's circle plus 2 per crossing (<= 2 per piece)
-        length = float(rr @ self._widths + np.abs(np.diff(rr)).sum()) + (rr[0] + rr[-1] if n else 0.0)
-        cap = int((length + TWO_PI * rho) / s) + 16 * n + 32
-        buf_p = np.empty((cap, 2))
-        buf_n = np.empty((cap, 2))
-        buf_c = np.empty(cap, dtype=np.bool_)
+    def _boundary(self, s: float, rho: float, cap_m: float, dmax: float) -> Boundary:
+        n = self.radii_m.size
+        # a first guess of the sample count (the kernel says when it is too small)
+        reach = min(cap_m, float(self.radii_m.max(initial=0.0)))
+        cap = int((reach * (self.edges_rad[-1] if n else 0.0) + TWO_PI * rho) / s) + 4 * n + 1024
         hits = np.empty(4 * n + 8)
         p = self.sensor_pose
-        m = K.boundary_body(self.start_rad, self.edges_rad, r, arc_mode, self.beam_rad, self.closed,
-                            p.x_m, p.y_m, p.yaw_rad, rho, s, buf_p, buf_n, buf_c, hits)
-        return Boundary(buf_p[:m].copy(), buf_n[:m].copy(), buf_c[:m].copy(), s)
+        while True:
+            buf_p = np.empty((cap, 2))
+            buf_n = np.empty((cap, 2))
+            buf_c = np.empty(cap, dtype=np.bool_)
+            m = K.boundary_body(self.start_rad, self.edges_rad, self.radii_m, self._return_mode, self.beam_rad,
+                                self.closed, p.x_m, p.y_m, p.yaw_rad, rho, s, cap_m, dmax, buf_p, buf_n, buf_c, hits)
+            if m >= 0:
+                return Boundary(buf_p[:m].copy(), buf_n[:m].copy(), buf_c[:m].copy(), s)
+            cap *= 4
 
 
 @dataclass

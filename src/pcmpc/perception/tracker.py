@@ -127,6 +127,46 @@ def _update(x, P, z, track_of, r2):  # pragma: no cover - compiled
 
 
 @nb.njit(cache=True, nogil=True)
+def _book(x, P, track_of, ext, hits, last_hit, extent, static, t, max_radius, v0):  # pragma: no cover
+    """Hits, stamps and extents of the matched tracks; static structure (extent above
+    max_radius) gets its velocity held at zero with the prior's variance, so a track that
+    becomes small again re-estimates it from scratch."""
+    for k in range(x.shape[0]):
+        c = track_of[k]
+        if c < 0:
+            continue
+        hits[k] += 1
+        last_hit[k] = t
+        extent[k] = ext[c]
+        static[k] = ext[c] > max_radius
+        if static[k]:
+            x[k, 2] = 0.0
+            x[k, 3] = 0.0
+            for i in range(4):
+                for j in range(2, 4):
+                    P[k, i, j] = 0.0
+                    P[k, j, i] = 0.0
+            P[k, 2, 2] = v0
+            P[k, 3, 3] = v0
+
+
+@nb.njit(cache=True, nogil=True)
+def _status(x, P, hits, static, confirm_hits, speed_min, chi2, confirmed, moving):  # pragma: no cover
+    """confirmed = hits >= confirm_hits; moving = confirmed, not static, |v| > speed_min and
+    v^T Sigma_v^-1 v > chi2."""
+    for k in range(x.shape[0]):
+        confirmed[k] = hits[k] >= confirm_hits
+        vx = x[k, 2]
+        vy = x[k, 3]
+        a = P[k, 2, 2]
+        b = P[k, 2, 3]
+        d = P[k, 3, 3]
+        det = a * d - b * b
+        maha = (d * vx * vx - 2.0 * b * vx * vy + a * vy * vy) / det if det > 0.0 else 0.0
+        moving[k] = confirmed[k] and not static[k] and math.hypot(vx, vy) > speed_min and maha > chi2
+
+
+@nb.njit(cache=True, nogil=True)
 def _propagate(pos0, vel, C, dt, q, k_sigma, pos, unc):  # pragma: no cover - compiled
     """pos[k, j] = pos0[k] + dt[j] vel[k]; unc[k, j] = k_sigma sqrt(lambda_max) of the
     position block of F(dt) C F(dt)^T + Q(dt)."""
@@ -316,20 +356,9 @@ class Tracker:
         track_of = _associate(self._x, self._P, z, r2, cfg.gate_chi2)
         _update(self._x, self._P, z, track_of, r2)
         matched = track_of >= 0
-        self._hits[matched] += 1
-        self._last_hit[matched] = t
-        self._extent[matched] = ext[track_of[matched]]
         v0 = cfg.initial_speed_std_mps ** 2
-        big = matched & (self._extent > cfg.max_moving_radius_m)
-        self._static[matched] = big[matched]
-        if big.any():
-            # static structure: hold the velocity at zero (with the prior's variance, so a
-            # track that becomes small again re-estimates it from scratch)
-            self._x[big, 2:] = 0.0
-            self._P[big, 2:, :] = 0.0
-            self._P[big, :, 2:] = 0.0
-            self._P[big, 2, 2] = v0
-            self._P[big, 3, 3] = v0
+        _book(self._x, self._P, track_of, ext, self._hits, self._last_hit, self._extent, self._static, t,
+              cfg.max_moving_radius_m, v0)
         # births
         taken = np.zeros(z.shape[0], dtype=bool)
         taken[track_of[matched]] = True
@@ -361,8 +390,12 @@ class Tracker:
             self._extent, self._static = self._extent[alive], self._static[alive]
         self._snapshot = None
         tracks = self.tracks
-        moving_ids = tracks.ids[tracks.moving]
-        cluster_moving = np.isin(cluster_track, moving_ids) & (cluster_track >= 0)
+        # ids increase along the rows (births are appended), so a sorted lookup finds them
+        row = np.searchsorted(tracks.ids, cluster_track)
+        row = np.minimum(row, max(len(tracks) - 1, 0))
+        cluster_moving = (cluster_track >= 0) & (len(tracks) > 0)
+        if len(tracks):
+            cluster_moving &= (tracks.ids[row] == cluster_track) & tracks.moving[row]
         return TrackerUpdate(bool(jumped), tracks, cluster_track, cluster_moving)
 
     @property
@@ -374,15 +407,12 @@ class Tracker:
 
     def _make_snapshot(self) -> TrackSet:
         cfg = self.config
-        confirmed = self._hits >= cfg.confirm_hits
+        n = self._ids.size
+        confirmed = np.empty(n, dtype=np.bool_)
+        moving = np.empty(n, dtype=np.bool_)
+        _status(self._x, self._P, self._hits, self._static, cfg.confirm_hits, cfg.moving_speed_mps, cfg.moving_chi2,
+                confirmed, moving)
         v = self._x[:, 2:].copy()
-        Pv = self._P[:, 2:, 2:]
-        speed = np.hypot(v[:, 0], v[:, 1])
-        det = Pv[:, 0, 0] * Pv[:, 1, 1] - Pv[:, 0, 1] ** 2
-        with np.errstate(divide="ignore", invalid="ignore"):
-            maha = (Pv[:, 1, 1] * v[:, 0] ** 2 - 2 * Pv[:, 0, 1] * v[:, 0] * v[:, 1] + Pv[:, 0, 0] * v[:, 1] ** 2) / det
-        maha = np.where(det > 0, maha, 0.0)
-        moving = confirmed & ~self._static & (speed > cfg.moving_speed_mps) & (maha > cfg.moving_chi2)
         out = TrackSet(
             stamp_s=self._stamp,
             ids=self._ids.copy(),
