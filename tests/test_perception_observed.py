@@ -11,7 +11,15 @@ from hypothesis import strategies as st
 from scipy.spatial import cKDTree
 
 from pcmpc.cloud import LaserScan
-from pcmpc.perception import FieldOfView, MemoryConfig, ObservedMemory, ObservedRegion, Pose2D, SectorKind
+from pcmpc.perception import (
+    FieldOfView,
+    Measurement,
+    MemoryConfig,
+    ObservedMemory,
+    ObservedRegion,
+    Pose2D,
+    SectorKind,
+)
 
 # Probe length off the boundary: far above rounding of coordinates of a few metres
 # (~1e-15 relative) and far below the smallest feature a random scan makes (a beam sector
@@ -344,3 +352,21 @@ def test_region_from_points_bins_the_field_of_view(empty_is_free):
     kinds = region.kinds
     assert (kinds == SectorKind.RETURN).sum() == len(np.unique(bin_p))
     assert np.all(kinds[kinds != SectorKind.RETURN] == (SectorKind.FREE if empty_is_free else SectorKind.UNKNOWN))
+
+
+def test_region_from_measurement():
+    scan = LaserScan(np.full(90, 2.0), -math.pi / 4, math.pi / 180, 0.0, 5.0)
+    pose = Pose2D(0.2, 0.0, 0.1)
+    m = Measurement(3.0, scan, sensor_pose=pose)
+    a = ObservedRegion.from_measurement(m)
+    b = ObservedRegion.from_scan(scan, None, pose)
+    q = np.random.default_rng(0).uniform(-3, 3, (500, 2))
+    np.testing.assert_array_equal(a.contains(q), b.contains(q))
+    cloud = Measurement(3.0, scan.to_points(), FieldOfView.from_scan(scan), pose)
+    with pytest.raises(ValueError, match="angle_increment_rad"):
+        ObservedRegion.from_measurement(cloud)
+    c = ObservedRegion.from_measurement(cloud, math.pi / 180)
+    # the same 90 sectors binned from the points: the same region up to the bins' edges
+    assert (c.kinds == SectorKind.RETURN).sum() == 90
+    inner = np.hypot(*pose.inverse().apply(q).T) < 1.9
+    np.testing.assert_array_equal(c.contains(q)[inner], b.contains(q)[inner])

@@ -44,7 +44,7 @@ from . import _region_kernels as K
 from ._grid import net_mask
 from ._validate import points_2d, positive_float, stamp
 from .config import MemoryConfig, UnknownSpaceConfig
-from .types import FULL_CIRCLE_SLACK_RAD, TWO_PI, FieldOfView, Pose2D
+from .types import FULL_CIRCLE_SLACK_RAD, TWO_PI, FieldOfView, Measurement, Pose2D
 
 __all__ = ["ObservedRegion", "Boundary", "ObservedMemory", "SectorKind"]
 
@@ -161,6 +161,20 @@ class ObservedRegion:
         inc = scan.angle_increment_rad
         beam = scan.angle_min_rad + inc * np.arange(r.size)
         return cls._build(scan.angle_min_rad - 0.5 * inc, inc, radius, kinds, beam, fov, sensor_pose)
+
+    @classmethod
+    def from_measurement(cls, measurement: Measurement, angle_increment_rad: float | None = None, *,
+                         empty_is_free: bool = False) -> "ObservedRegion":
+        """The observed region of a stamped Measurement: ``from_scan`` for a LaserScan,
+        ``from_points`` (bins of angle_increment_rad, required) for a point cloud."""
+        if not isinstance(measurement, Measurement):
+            raise ValueError(f"measurement must be a Measurement, got {type(measurement).__name__}")
+        if measurement.is_scan:
+            return cls.from_scan(measurement.data, measurement.fov, measurement.sensor_pose)
+        if angle_increment_rad is None:
+            raise ValueError("angle_increment_rad is required for a point-cloud measurement")
+        return cls.from_points(measurement.data, measurement.fov, angle_increment_rad,
+                               empty_is_free=empty_is_free, sensor_pose=measurement.sensor_pose)
 
     @classmethod
     def from_points(cls, points_sensor: Any, fov: FieldOfView, angle_increment_rad: float, *,
