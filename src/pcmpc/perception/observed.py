@@ -365,6 +365,7 @@ class ObservedMemory:
         self._key = (us.boundary_spacing_m, us.self_radius_m, us.max_distance_m)
         self._members: list[_Member] = []  # retained, oldest first
         self._transient: _Member | None = None  # the newest region
+        self._packed: dict = {}  # packed region tables per tuple of member uids
         self._next_uid = 0
         self._last_stamp = -math.inf
 
@@ -431,50 +432,76 @@ class ObservedMemory:
 
     def _tables(self, members: list[_Member], frame: Pose2D | None = None):
         """Packed region arrays of ``members`` for the kernels; frame_pose maps the points'
-        frame (odometry, or the body at ``frame`` = T_odom_frame) into each member's body."""
-        n = len(members)
-        fp = np.empty((n, 3))
-        sp = np.empty((n, 3))
-        for i, m in enumerate(members):
-            rel = m.pose.inverse() if frame is None else m.pose.inverse().compose(frame)
-            fp[i] = (rel.x_m, rel.y_m, rel.yaw_rad)
-            p = m.region.sensor_pose
-            sp[i] = (p.x_m, p.y_m, p.yaw_rad)
-        e0 = np.array([m.region.start_rad for m in members])
-        offs = np.zeros(n + 1, dtype=np.int64)
-        offs[1:] = np.cumsum([m.region.radii_m.size for m in members])
-        rel_flat = np.concatenate([m.region.edges_rad for m in members]) if n else np.zeros(0)
-        rad_flat = np.concatenate([m.region.radii_m for m in members]) if n else np.zeros(0)
-        closed = np.array([m.region.closed for m in members], dtype=np.bool_)
-        uids = np.array([m.uid for m in members], dtype=np.int64)
-        return fp, sp, e0, rel_flat, rad_flat, offs, closed, uids
+        frame (odometry, or the body at ``frame`` = T_odom_frame) into each member's body.
+        The pose-independent part is cached per list of members (it is packed often)."""
+        key = tuple(m.uid for m in members)
+        packed = self._packed.get(key)
+        if packed is None:
+            n = len(members)
+            fp = np.empty((n, 3))
+            sp = np.empty((n, 3))
+            for i, m in enumerate(members):
+                rel = m.pose.inverse()
+                fp[i] = (rel.x_m, rel.y_m, rel.yaw_rad)
+                p = m.region.sensor_pose
+                sp[i] = (p.x_m, p.y_m, p.yaw_rad)
+            e0 = np.array([m.region.start_rad for m in members])
+            offs = np.zeros(n + 1, dtype=np.int64)
+            offs[1:] = np.cumsum([m.region.radii_m.size for m in members])
+            rel_flat = np.concatenate([m.region.edges_rad for m in members]) if n else np.zeros(0)
+            rad_flat = np.concatenate([m.region.radii_m for m in members]) if n else np.zeros(0)
+            closed = np.array([m.region.closed for m in members], dtype=np.bool_)
+            uids = np.array(key, dtype=np.int64)
+            packed = (fp, sp, e0, rel_flat, rad_flat, offs, closed, uids)
+            if len(self._packed) > 8:
+                self._packed.clear()
+            self._packed[key] = packed
+        if frame is not None:
+            fp = np.empty((len(members), 3))
+            for i, m in enumerate(members):
+                rel = m.pose.inverse().compose(frame)
+                fp[i] = (rel.x_m, rel.y_m, rel.yaw_rad)
+            packed = (fp,) + packed[1:]
+        return packed
 
-    def _cover(self, pts, nrm, owner: int, members: list[_Member], frame: Pose2D | None = None) -> np.ndarray:
+    def _cover(self, pts, nrm, owner: Any, members: list[_Member], frame: Pose2D | None = None) -> np.ndarray:
+        """uid of a member covering each sample's outside (-1: none); owner: the uid to skip
+        (an int for all samples, or an (n,) array)."""
         out = np.full(pts.shape[0], -1, dtype=np.int64)
         if members and pts.shape[0]:
-            own = np.full(pts.shape[0], owner, dtype=np.int64)
+            own = np.broadcast_to(np.asarray(owner, dtype=np.int64), (pts.shape[0],)).copy()
             K.cover_index(np.ascontiguousarray(pts), np.ascontiguousarray(nrm), own, *self._tables(members, frame),
                           self._key[1], PROBE_M, out)
         return out
+
+    def _recheck(self, members: list[_Member], select, against: list[_Member]) -> None:
+        """One kernel call for the selected samples of several members: cover[sel] against
+        ``against``; select(m) gives the indices of m's samples to check."""
+        picks = [(m, select(m)) for m in members]
+        picks = [(m, i) for m, i in picks if i.size]
+        if not picks:
+            return
+        pts = np.concatenate([m.pts[i] for m, i in picks])
+        nrm = np.concatenate([m.nrm[i] for m, i in picks])
+        own = np.concatenate([np.full(i.size, m.uid, dtype=np.int64) for m, i in picks])
+        cov = self._cover(pts, nrm, own, against)
+        at = 0
+        for m, i in picks:
+            m.cover[i] = cov[at:at + i.size]
+            at += i.size
 
     def _insert(self, m: _Member, cover_known: bool = False) -> None:
         """Retain m: its samples against the retained regions (unless already done), and
         the retained regions' uncovered samples against it."""
         if not cover_known:
             m.cover = self._cover(m.pts, m.nrm, m.uid, self._members)
-        for e in self._members:
-            free = np.flatnonzero(e.cover < 0)
-            if free.size:
-                e.cover[free] = self._cover(e.pts[free], e.nrm[free], e.uid, [m])
+        self._recheck(self._members, lambda e: np.flatnonzero(e.cover < 0), [m])
         self._members.append(m)
 
     def _remove(self, m: _Member) -> None:
         """Drop a retained region; the samples it covered (the transient's too) are checked again."""
         self._members.remove(m)
-        for e in self._all():
-            lost = np.flatnonzero(e.cover == m.uid)
-            if lost.size:
-                e.cover[lost] = self._cover(e.pts[lost], e.nrm[lost], e.uid, self._members)
+        self._recheck(self._all(), lambda e: np.flatnonzero(e.cover == m.uid), self._members)
 
     @staticmethod
     def _needs_resample(m: _Member, pose_now: Pose2D, dmax: float, s: float) -> bool:
