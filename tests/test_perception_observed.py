@@ -370,3 +370,34 @@ def test_region_from_measurement():
     assert (c.kinds == SectorKind.RETURN).sum() == 90
     inner = np.hypot(*pose.inverse().apply(q).T) < 1.9
     np.testing.assert_array_equal(c.contains(q)[inner], b.contains(q)[inner])
+
+
+def test_region_memory_resamples_members_when_the_vehicle_moves_on():
+    # Members are sampled out to max_distance + 2 m from where they were seen; after the
+    # vehicle moves 4 m without new scans, a query must sample them farther.
+    rng = np.random.default_rng(7)
+    mem = ObservedMemory(MemoryConfig(memory_s=3.0, region_interval_s=0.25))
+    regions = []
+    pose = Pose2D()
+    for k in range(12):
+        scan = _random_scan(rng, allow_full=False)
+        region = ObservedRegion.from_scan(scan)
+        mem.add(region, pose, 0.1 * k)
+        regions.append((region, pose, 0.1 * k))
+        pose = pose.compose(Pose2D(0.1, 0.0, 0.02))
+    near = mem.boundary(pose, 0.1, 0.3, 6.0)
+    far_pose = pose.compose(Pose2D(4.0, 0.0, 0.3))
+    b = mem.boundary(far_pose, 0.1, 0.3, 6.0)
+    assert np.hypot(*b.points_m.T).max() <= 6.0 + 1e-9
+    contains = lambda p: mem.contains(p, far_pose, 0.3)  # noqa: E731
+    some_in, some_out = _ball_sides(contains, b.points_m, EPS)
+    assert some_in.all() and some_out.all()
+    # within max_distance the samples equal those of an unbounded query (same spacing),
+    # i.e. nothing within 6 m was lost to the members' first cap
+    full = mem.boundary(far_pose, 0.1, 0.3, math.inf).points_m
+    full = full[np.hypot(*full.T) <= 6.0]
+    assert b.points_m.shape[0] > 0 and len(near) > 0
+    dist = cKDTree(full).query(b.points_m)[0]
+    assert dist.max() < 0.1  # same boundary, sampled the same way up to the net's choice
+    dist = cKDTree(b.points_m).query(full)[0]
+    assert dist.max() < 0.1

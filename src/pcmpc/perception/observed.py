@@ -495,7 +495,8 @@ class ObservedMemory:
         the retained regions' uncovered samples against it."""
         if not cover_known:
             m.cover = self._cover(m.pts, m.nrm, m.uid, self._members)
-        self._recheck(self._members, lambda e: np.flatnonzero(e.cover < 0), [m])
+        others = self._members + ([self._transient] if self._transient not in (None, m) else [])
+        self._recheck(others, lambda e: np.flatnonzero(e.cover < 0), [m])
         self._members.append(m)
 
     def _remove(self, m: _Member) -> None:
