@@ -9,7 +9,13 @@ format, each module documenting its format:
   polygons), also embedded in scenario files (:func:`world_from_obstacles`);
 * :mod:`.map_server` — ROS map_server YAML + PGM image (:func:`load_map_server_yaml`);
 * :mod:`.barn` — BARN ``grid_i.npy`` occupancy grids (:func:`load_barn_grid`);
-* :mod:`.sdf` — Gazebo SDF worlds and models (:func:`load_sdf_world`).
+* :mod:`.sdf` — Gazebo SDF worlds and models (:func:`load_sdf_world`), actors as moving
+  obstacles;
+* :mod:`.pedestrians` — recorded pedestrian tracks ``frame_id ped_id x y``
+  (:func:`load_pedestrian_tracks`).
+
+Moving obstacles (discs and oriented boxes on trajectories) are in :mod:`.moving`;
+seeded generators of walkers and crowds in :mod:`.walkers`.
 
 :func:`load_world` dispatches on extension and content. Every loader raises
 :class:`WorldFileError` (a ``ValueError``) whose message starts with the file and says
@@ -24,6 +30,8 @@ from typing import Any
 from ._files import existing_file, read_yaml_mapping
 from .barn import load_barn_grid, world_from_barn_grid
 from .map_server import load_map_server_yaml, read_pgm
+from .moving import Box, ConstantVelocity, Disc, MovingObstacle, MovingObstacles, WaypointPath
+from .pedestrians import load_pedestrian_tracks, pedestrian_obstacles
 from .primitives import load_primitive_yaml, world_from_obstacles
 from .sdf import load_sdf_world
 from .types import OccupancyGrid, World, WorldFileError, WorldFileWarning
@@ -42,12 +50,21 @@ __all__ = [
     "load_barn_grid",
     "world_from_barn_grid",
     "load_sdf_world",
+    "load_pedestrian_tracks",
+    "pedestrian_obstacles",
+    "MovingObstacle",
+    "MovingObstacles",
+    "Disc",
+    "Box",
+    "ConstantVelocity",
+    "WaypointPath",
 ]
 
 
 def load_world(path: str | Path, **options: Any) -> World:
     """Load a world file, choosing the loader from the extension and content:
-    ``.npy`` → BARN grid, ``.world``/``.sdf`` (or XML content) → Gazebo SDF, YAML with
+    ``.npy`` → BARN grid, ``.world``/``.sdf`` (or XML content) → Gazebo SDF, ``.txt`` →
+    pedestrian tracks (``frame_id ped_id x y``), YAML with
     ``image`` → map_server map, YAML with ``obstacles`` → primitive world.
 
     ``options`` are passed to the chosen loader (e.g. ``model_paths`` for SDF,
@@ -59,6 +76,8 @@ def load_world(path: str | Path, **options: Any) -> World:
         return load_barn_grid(p, **options)
     if ext in (".world", ".sdf", ".xml"):
         return load_sdf_world(p, **options)
+    if ext == ".txt":
+        return load_pedestrian_tracks(p, **options)
     if ext == ".pgm":
         raise WorldFileError(p, "a bare PGM image has no resolution/origin; load its map_server YAML instead")
     head = p.read_bytes()[:512].lstrip()

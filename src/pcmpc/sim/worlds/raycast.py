@@ -1,5 +1,6 @@
 """Compiled ray and distance kernels of :class:`~pcmpc.sim.worlds.World` (circles,
-polygons, occupancy grids).
+polygons, occupancy grids) and of its moving obstacles (discs reuse the circle kernels;
+oriented boxes have their own).
 
 Rays are o + t * (ux, uy), t >= 0, (ux, uy) unit vectors; ``out`` holds the nearest t (or
 distance) so far (inf = nothing) and is lowered in place, so kernels compose by min. The
@@ -199,4 +200,55 @@ def distance_polygons(px, py, verts, offsets, bbox, active, out):
                 best = 0.0
             else:
                 best = min(best, math.sqrt(dmin2))
+        out[i] = max(best, 0.0)
+
+
+@numba.njit(cache=True)
+def ray_boxes(ox, oy, ux, uy, boxes, active, tmax, out):
+    """Oriented boxes ``boxes[k] = [cx, cy, yaw, half_x, half_y]``: the ray is turned into
+    the box frame and clipped by the two slabs (exact entry distance; 0 from inside)."""
+    for k in range(boxes.shape[0]):
+        if not active[k]:
+            continue
+        c = math.cos(boxes[k, 2])
+        s = math.sin(boxes[k, 2])
+        hx = boxes[k, 3]
+        hy = boxes[k, 4]
+        dx = ox - boxes[k, 0]
+        dy = oy - boxes[k, 1]
+        bx = c * dx + s * dy
+        by = -s * dx + c * dy
+        if math.sqrt(dx * dx + dy * dy) - math.sqrt(hx * hx + hy * hy) > tmax:
+            continue
+        inside = abs(bx) <= hx and abs(by) <= hy
+        for i in range(ux.size):
+            if inside:
+                out[i] = 0.0
+                continue
+            vx = c * ux[i] + s * uy[i]
+            vy = -s * ux[i] + c * uy[i]
+            t0, t1 = _clip_to_slab(bx + hx, vx, 2.0 * hx, 0.0, math.inf)
+            t0, t1 = _clip_to_slab(by + hy, vy, 2.0 * hy, t0, t1)
+            if t0 > t1:
+                continue
+            if t0 <= tmax and t0 < out[i]:
+                out[i] = t0
+
+
+@numba.njit(cache=True)
+def distance_boxes(px, py, boxes, active, out):
+    for i in range(px.size):
+        best = out[i]
+        for k in range(boxes.shape[0]):
+            if not active[k]:
+                continue
+            c = math.cos(boxes[k, 2])
+            s = math.sin(boxes[k, 2])
+            dx = px[i] - boxes[k, 0]
+            dy = py[i] - boxes[k, 1]
+            gx = max(abs(c * dx + s * dy) - boxes[k, 3], 0.0)
+            gy = max(abs(-s * dx + c * dy) - boxes[k, 4], 0.0)
+            d = math.sqrt(gx * gx + gy * gy)
+            if d < best:
+                best = d
         out[i] = max(best, 0.0)

@@ -20,7 +20,22 @@ unresolved include raises, or warns with ``missing_models="skip"``. Pose attribu
 ``frame``/``relative_to`` other than empty (or ``__model__`` on a link) are refused
 (frame graphs are not supported); ``degrees="true"`` and ``rotation_format="quat_xyzw"``
 are honoured. Every model is kept at its pose, static or not (``static_only=True`` keeps
-only ``<static>`` ones); actors (``<actor>``) are ignored with a warning; joints are ignored.
+only ``<static>`` ones); joints are ignored.
+
+Actors (``<actor>``) become moving obstacles (:mod:`.moving`): the waypoints of every
+``<script><trajectory>`` (in order of their ``id``, each one's ``<time>`` counted from its
+own start, played one after the other) give a piecewise linear path of the actor's (x, y,
+yaw) — waypoint poses are taken in the world frame. ``<delay_start>`` (default 0 s) holds
+the first pose that long; ``<loop>`` (default true, as in SDF) repeats the whole script;
+with ``<auto_start>false</auto_start>`` the actor waits for a trigger that never comes in
+this simulator, so it stays at its first pose (with a warning). Gazebo classic
+interpolates between waypoints with a spline; linear interpolation differs from it only
+at the corners, and not at all on straight segments. The shape comes from the actor's
+first ``<collision>``: a vertical cylinder is a disc of its radius, a box an oriented
+box, otherwise (or with no collision, as is usual for animated people) a disc of
+``actor_radius_m`` (default :data:`PERSON_RADIUS_M` = 0.25 m, a walking adult's
+half-shoulder width plus arm swing; the README of the pedestrian data gives 0.2-0.3 m).
+An actor without a scripted trajectory (e.g. moved by a plugin) is skipped with a warning.
 """
 
 from __future__ import annotations
@@ -36,9 +51,13 @@ import numpy as np
 
 from ._files import existing_file
 from .geometry import rectangle
+from .moving import Box, Disc, MovingObstacle, WaypointPath
 from .types import World, WorldFileError, WorldFileWarning
 
-__all__ = ["load_sdf_world"]
+__all__ = ["load_sdf_world", "PERSON_RADIUS_M"]
+
+#: Default disc radius of an actor without collision geometry (metres).
+PERSON_RADIUS_M = 0.25
 
 # SDF includes of these stock Gazebo models carry no obstacle geometry (a light, a plane).
 _GEOMETRY_FREE_MODELS = frozenset({"sun", "ground_plane"})
@@ -84,6 +103,8 @@ class _SdfContext:
     circle_z: list = field(default_factory=list)
     polygons: list = field(default_factory=list)
     polygon_z: list = field(default_factory=list)
+    moving: list = field(default_factory=list)
+    actor_radius_m: float = PERSON_RADIUS_M
     name_index: dict = field(default_factory=dict)
     stack: list = field(default_factory=list)
     warned: set = field(default_factory=set)
@@ -349,6 +370,102 @@ def _walk_include(
         ctx.stack.pop()
 
 
+def _float_text(elem: ET.Element | None, default: float, file: Path, where: str) -> float:
+    if elem is None:
+        return default
+    try:
+        v = float((elem.text or "").strip())
+    except ValueError:
+        raise WorldFileError(file, f"{where}: must be a number, got {elem.text!r}") from None
+    if not math.isfinite(v):
+        raise WorldFileError(file, f"{where}: must be finite, got {elem.text!r}")
+    return v
+
+
+def _actor_shape(ctx: _SdfContext, actor: ET.Element, file: Path, where: str):
+    for link in actor.findall("link"):
+        for col in link.findall("collision"):
+            geom = col.find("geometry")
+            shapes = [c for c in geom if isinstance(c.tag, str)] if geom is not None else []
+            if not shapes:
+                continue
+            if shapes[0].tag == "cylinder":
+                r = _positive_floats(shapes[0].find("radius"), 1, file, f"{where}: <cylinder><radius>")[0]
+                return Disc(r)
+            if shapes[0].tag == "box":
+                size = _positive_floats(shapes[0].find("size"), 3, file, f"{where}: <box><size>")
+                return Box((size[0], size[1]))
+    return Disc(ctx.actor_radius_m)
+
+
+def _walk_actor(ctx: _SdfContext, actor: ET.Element, file: Path) -> None:
+    name = actor.get("name") or "<unnamed>"
+    where = f"actor '{name}'"
+    script = actor.find("script")
+    trajs = script.findall("trajectory") if script is not None else []
+    if not trajs:
+        warnings.warn(
+            f"{file}: {where} ignored: it has no <script><trajectory> (plugin-driven actors are not simulated)",
+            WorldFileWarning, stacklevel=3,
+        )
+        return
+
+    def traj_id(item: tuple[int, ET.Element]) -> tuple[float, int]:
+        i, tr = item
+        try:
+            return (float(tr.get("id", i)), i)
+        except ValueError:
+            return (float(i), i)
+
+    times: list[float] = []
+    poses: list[tuple[float, float, float]] = []
+    t_start = 0.0
+    for _, tr in sorted(enumerate(trajs), key=traj_id):
+        wps = tr.findall("waypoint")
+        if not wps:
+            continue
+        local = []
+        for j, wp in enumerate(wps):
+            wwhere = f"{where} trajectory {tr.get('id', '?')} waypoint {j}"
+            t = _float_text(wp.find("time"), math.nan, file, f"{wwhere} <time>")
+            if math.isnan(t):
+                raise WorldFileError(file, f"{wwhere}: missing <time>")
+            tf = _pose(wp, file, wwhere)
+            if tf is None:
+                raise WorldFileError(file, f"{wwhere}: missing <pose>")
+            yaw = math.atan2(tf[1, 0], tf[0, 0])
+            local.append((t, (float(tf[0, 3]), float(tf[1, 3]), yaw)))
+        local.sort(key=lambda e: e[0])
+        for t, pose in local:
+            tt = t_start + t
+            if times and tt <= times[-1]:
+                if pose == poses[-1]:
+                    continue  # the next trajectory starts where the last one ended
+                # Two poses at one instant: Gazebo jumps; 1 us later keeps the times increasing.
+                tt = times[-1] + 1e-6
+            times.append(tt)
+            poses.append(pose)
+        t_start = times[-1]
+    if not times:
+        warnings.warn(f"{file}: {where} ignored: its trajectories have no waypoints", WorldFileWarning, stacklevel=3)
+        return
+    delay = max(0.0, _float_text(script.find("delay_start"), 0.0, file, f"{where} <delay_start>"))
+    loop_el = script.find("loop")
+    loop = True if loop_el is None else _bool_text(loop_el)
+    auto_el = script.find("auto_start")
+    if auto_el is not None and not _bool_text(auto_el):
+        warnings.warn(f"{file}: {where} has auto_start false: it stays at its first pose", WorldFileWarning,
+                      stacklevel=3)
+        times, poses, loop = times[:1], poses[:1], False
+    if times[0] > 0.0:
+        # The script starts at time 0 at the first waypoint's pose (held until its time).
+        times.insert(0, 0.0)
+        poses.insert(0, poses[0])
+    arr = np.array(poses)
+    path = WaypointPath(np.array(times) + delay, arr[:, :2], arr[:, 2], loop=loop and len(times) > 1)
+    ctx.moving.append(MovingObstacle(_actor_shape(ctx, actor, file, where), path, name=name))
+
+
 def load_sdf_world(
     path: str | Path,
     *,
@@ -357,6 +474,7 @@ def load_sdf_world(
     unsupported_geometry: str = "error",
     static_only: bool = False,
     tilt_tolerance_rad: float = 2e-3,
+    actor_radius_m: float = PERSON_RADIUS_M,
 ) -> World:
     """Load the collision geometry of a Gazebo SDF world (or model) file (module docstring).
 
@@ -368,6 +486,7 @@ def load_sdf_world(
     tilt_tolerance_rad: how far a box/cylinder axis may lean from vertical and still be
         extruded as upright; the footprint error is at most (extent along that axis) *
         sin(tolerance), e.g. 2 mm for a 1 m tall box at the default.
+    actor_radius_m: disc radius of an ``<actor>`` without collision geometry (metres, > 0).
     Raises WorldFileError."""
     p = existing_file(path)
     for name, val in (("missing_models", missing_models), ("unsupported_geometry", unsupported_geometry)):
@@ -384,6 +503,10 @@ def load_sdf_world(
         static_only=bool(static_only),
         cos_tilt=math.cos(tol),
     )
+    ar = float(actor_radius_m)
+    if not (math.isfinite(ar) and ar > 0):
+        raise ValueError(f"actor_radius_m must be finite and > 0, got {actor_radius_m!r}")
+    ctx.actor_radius_m = ar
     root = _parse_xml(p)
     if root.tag != "sdf":
         raise WorldFileError(p, f"root element must be <sdf>, got <{root.tag}>")
@@ -405,11 +528,7 @@ def load_sdf_world(
             elif child.tag == "include":
                 _walk_include(ctx, child, np.eye(4), p, "", False)
             elif child.tag == "actor":
-                warnings.warn(
-                    f"{p}: <actor '{child.get('name')}'> ignored (moving obstacles are not supported)",
-                    WorldFileWarning,
-                    stacklevel=2,
-                )
+                _walk_actor(ctx, child, p)
     else:
         models = root.findall("model")
         if not models:
@@ -423,6 +542,7 @@ def load_sdf_world(
             circle_z_m=np.array(ctx.circle_z, dtype=float).reshape(-1, 2),
             polygon_z_m=np.array(ctx.polygon_z, dtype=float).reshape(-1, 2),
             source=str(p),
+            moving=tuple(ctx.moving),
         )
     except ValueError as exc:
         raise WorldFileError(p, str(exc)) from None

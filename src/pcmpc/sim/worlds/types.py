@@ -9,14 +9,20 @@ counter-clockwise from +x. A :class:`World` is immutable and holds
 * circles (vertical cylinders): centre (x, y), radius, z-extent [z_min, z_max];
 * simple polygons (boxes, thick walls, any non-self-intersecting polygon, convex or not),
   stored counter-clockwise, each with a z-extent (a vertical prism);
-* at most one :class:`OccupancyGrid` (map_server maps), every occupied cell a solid square.
+* at most one :class:`OccupancyGrid` (map_server maps), every occupied cell a solid square;
+* moving obstacles (:mod:`.moving`: discs and oriented boxes on trajectories), queried at a
+  time ``time_s``.
 
 A z-extent is closed: an obstacle is seen at height ``h`` when ``z_min <= h <= z_max``.
 The default extent is (-inf, inf). Methods taking ``height_m=None`` see every obstacle.
 
 Queries (:meth:`World.raycast`, :meth:`World.distance`) are exact for the geometry above
 (to floating point); see their docstrings. ``distance`` is 0 inside an obstacle (never
-negative): a penetration depth is not computed.
+negative): a penetration depth is not computed. A world with moving obstacles must be
+queried with ``time_s`` (ValueError otherwise: silently leaving the walkers out would
+make a check look safer than it is); :meth:`World.static_distance` and
+:meth:`World.moving.distances` query the two parts separately. A world without moving
+obstacles answers exactly as before, with or without ``time_s``.
 """
 
 from __future__ import annotations
@@ -30,6 +36,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from .geometry import normalise_polygon
+from .moving import MovingObstacles, as_moving_obstacles
 from .raycast import distance_circles, distance_polygons, ray_circles, ray_grid, ray_polygons
 
 __all__ = ["World", "OccupancyGrid", "WorldFileError", "WorldFileWarning"]
@@ -211,6 +218,8 @@ class World:
     circle_z_m: (K, 2) [z_min, z_max] per circle (None: all (-inf, inf)).
     polygon_z_m: (M, 2) per polygon (None: all (-inf, inf)).
     source: where it came from (file name), for messages.
+    moving: a :class:`~pcmpc.sim.worlds.moving.MovingObstacles` (or a sequence of
+        ``MovingObstacle``); default none.
 
     Construction validates and raises ValueError; loaders re-raise as WorldFileError.
     """
@@ -221,6 +230,7 @@ class World:
     circle_z_m: np.ndarray | None = None
     polygon_z_m: np.ndarray | None = None
     source: str = "<memory>"
+    moving: MovingObstacles = field(default_factory=MovingObstacles)
     _verts: np.ndarray = field(init=False, repr=False, compare=False)
     _offsets: np.ndarray = field(init=False, repr=False, compare=False)
     _bbox: np.ndarray = field(init=False, repr=False, compare=False)
@@ -249,6 +259,7 @@ class World:
         if self.grid is not None and not isinstance(self.grid, OccupancyGrid):
             raise ValueError(f"World.grid must be an OccupancyGrid or None, got {type(self.grid).__name__}")
         object.__setattr__(self, "source", str(self.source))
+        object.__setattr__(self, "moving", as_moving_obstacles(self.moving))
         if polys:
             verts = np.concatenate(polys)
             offsets = np.concatenate(([0], np.cumsum([len(p) for p in polys]))).astype(np.int64)
@@ -264,15 +275,20 @@ class World:
     # -- accessors ---------------------------------------------------------------------
 
     @property
+    def has_moving(self) -> bool:
+        """Whether the world has moving obstacles (then queries need ``time_s``)."""
+        return len(self.moving) > 0
+
+    @property
     def num_obstacles(self) -> int:
-        """Number of circles + polygons + occupied grid cells."""
+        """Number of static obstacles: circles + polygons + occupied grid cells."""
         n_cells = int(self.grid.occupied.sum()) if self.grid is not None else 0
         return len(self.circles) + len(self.polygons) + n_cells
 
     @property
     def bounds(self) -> tuple[float, float, float, float]:
-        """(xmin, ymin, xmax, ymax), metres, of all obstacles and the whole grid rectangle
-        (free cells included). (0, 0, 0, 0) for an empty world."""
+        """(xmin, ymin, xmax, ymax), metres, of all static obstacles and the whole grid
+        rectangle (free cells included). (0, 0, 0, 0) for an empty world."""
         lo = [np.full(2, _INF)]
         hi = [np.full(2, -_INF)]
         if len(self.circles):
@@ -302,6 +318,15 @@ class World:
             circle_z_m=np.concatenate((self.circle_z_m, other.circle_z_m)),
             polygon_z_m=np.concatenate((self.polygon_z_m, other.polygon_z_m)),
             source=source if source is not None else f"{self.source} + {other.source}",
+            moving=self.moving.union(other.moving),
+        )
+
+    def with_moving(self, moving: Any) -> World:
+        """A copy with these moving obstacles added (a sequence of MovingObstacle)."""
+        extra = as_moving_obstacles(moving)
+        return World(
+            circles=self.circles, polygons=self.polygons, grid=self.grid, circle_z_m=self.circle_z_m,
+            polygon_z_m=self.polygon_z_m, source=self.source, moving=self.moving.union(extra),
         )
 
     # -- queries -----------------------------------------------------------------------
@@ -320,13 +345,41 @@ class World:
             return np.ones(len(z), dtype=np.bool_)
         return (z[:, 0] <= h) & (h <= z[:, 1])
 
-    def distance(self, points_xy: Any, height_m: float | None = None) -> np.ndarray:
-        """Euclidean distance (P,), metres, from each point (P, 2) (or one point (2,), then
-        a numpy float) to the nearest obstacle seen at ``height_m``; 0 inside or on the
-        boundary of an obstacle (never negative); inf when nothing is seen.
+    def _check_time(self, time_s: float | None) -> float | None:
+        if time_s is None:
+            if self.has_moving:
+                raise ValueError(
+                    f"this world has {len(self.moving)} moving obstacle(s): pass time_s (seconds), "
+                    "or use static_distance for the static geometry alone"
+                )
+            return None
+        t = float(time_s)
+        if not math.isfinite(t):
+            raise ValueError(f"time_s must be finite, got {time_s!r}")
+        return t
 
-        Exact to floating point for circles, polygons and grid cells (see
-        :meth:`OccupancyGrid.distance`)."""
+    def distance(self, points_xy: Any, height_m: float | None = None, time_s: float | None = None) -> np.ndarray:
+        """Euclidean distance (P,), metres, from each point (P, 2) (or one point (2,), then
+        a numpy float) to the nearest obstacle seen at ``height_m``, moving obstacles at
+        their pose at ``time_s`` (seconds; required when the world has any); 0 inside or on
+        the boundary of an obstacle (never negative); inf when nothing is seen.
+
+        Exact to floating point for circles, polygons, grid cells (see
+        :meth:`OccupancyGrid.distance`), moving discs and boxes."""
+        t = self._check_time(time_s)
+        out = self.static_distance(points_xy, height_m)
+        if t is None:
+            return out
+        single = np.ndim(out) == 0
+        d = np.atleast_1d(np.array(out, dtype=float))
+        pts = np.asarray(points_xy, dtype=float).reshape(-1, 2)
+        self.moving.lower_distance(
+            np.ascontiguousarray(pts[:, 0]), np.ascontiguousarray(pts[:, 1]), t, self._check_height(height_m), d
+        )
+        return d[0] if single else d
+
+    def static_distance(self, points_xy: Any, height_m: float | None = None) -> np.ndarray:
+        """:meth:`distance` to the static geometry only (moving obstacles left out)."""
         pts = np.asarray(points_xy, dtype=float)
         single = pts.shape == (2,)
         pts = pts.reshape(-1, 2) if (single or pts.size == 0) else pts
@@ -346,13 +399,15 @@ class World:
             distance_polygons(px, py, self._verts, self._offsets, self._bbox, self._active(self.polygon_z_m, h), out)
         return out[0] if single else out
 
-    def is_free(self, point_xy: Any, clearance_m: float = 0.0, height_m: float | None = None) -> Any:
+    def is_free(
+        self, point_xy: Any, clearance_m: float = 0.0, height_m: float | None = None, time_s: float | None = None
+    ) -> Any:
         """True where the distance to every obstacle is > ``clearance_m`` (metres, >= 0).
         One point (2,) -> bool; (P, 2) -> (P,) bool."""
         c = float(clearance_m)
         if not (c >= 0 and math.isfinite(c)):
             raise ValueError(f"clearance_m must be finite and >= 0, got {clearance_m!r}")
-        d = self.distance(point_xy, height_m)
+        d = self.distance(point_xy, height_m, time_s)
         return bool(d > c) if np.ndim(d) == 0 else d > c
 
     def raycast(
@@ -361,15 +416,18 @@ class World:
         angles_rad: Any,
         max_range_m: float,
         height_m: float | None = None,
+        time_s: float | None = None,
     ) -> np.ndarray:
         """Distance (B,), metres, along each ray from ``origin_xy`` (2,) at world angles
-        ``angles_rad`` (B,) to the first obstacle surface seen at ``height_m``; inf if none
-        within ``max_range_m`` (> 0, may be inf). A ray from inside or from the boundary of
-        an obstacle returns 0.
+        ``angles_rad`` (B,) to the first obstacle surface seen at ``height_m``, moving
+        obstacles frozen at their pose at ``time_s`` (seconds; required when the world has
+        any); inf if none within ``max_range_m`` (> 0, may be inf). A ray from inside or
+        from the boundary of an obstacle returns 0.
 
-        Circles and polygon edges are intersected analytically; the grid is traversed cell
-        by cell (Amanatides-Woo) and the hit is the exact entry into the first occupied
-        square."""
+        Circles, polygon edges, moving discs and boxes are intersected analytically; the
+        grid is traversed cell by cell (Amanatides-Woo) and the hit is the exact entry into
+        the first occupied square."""
+        t = self._check_time(time_s)
         o = np.asarray(origin_xy, dtype=float)
         if o.shape != (2,) or not np.isfinite(o).all():
             raise ValueError(f"origin_xy must be 2 finite numbers, got {origin_xy!r}")
@@ -385,7 +443,7 @@ class World:
         out = np.full(ang.size, _INF)
         if ang.size == 0:
             return out
-        if self.distance(o, h) <= 0.0:
+        if self.distance(o, h, t) <= 0.0:
             return np.zeros(ang.size)
         ox, oy = float(o[0]), float(o[1])
         ux = np.cos(ang)
@@ -401,5 +459,7 @@ class World:
             og = g.world_to_grid(o[None, :])[0]
             ga = ang - g.origin_yaw_rad
             ray_grid(float(og[0]), float(og[1]), np.cos(ga), np.sin(ga), g.occupied, g.resolution_m, tmax, out)
+        if t is not None:
+            self.moving.lower_raycast(ox, oy, ux, uy, tmax, t, h, out)
         out[out > tmax] = _INF
         return out
