@@ -1,10 +1,13 @@
 """A simulated planar (2D) lidar scanning a :class:`pcmpc.sim.worlds.World`.
 
-Frames: the sensor sits at the vehicle position (x, y) and height z + mounting height,
-aligned with the vehicle body (x forward, y left). Beam i points at body angle
-``angle_min_rad + i * angle_increment_rad``; its world angle adds the vehicle yaw. Ranges
-are metres along the beam; the returned :class:`pcmpc.cloud.LaserScan` is in the body
-frame, so ``scan.to_points()`` gives body-frame points.
+Frames: the sensor sits at its mount pose in the body frame (``mount_x_m``, ``mount_y_m``,
+``mount_yaw_rad``; default the vehicle centre, aligned with the body: x forward, y left)
+and at height z + mounting height. Beam i points at sensor angle ``angle_min_rad + i *
+angle_increment_rad``; its world angle adds the vehicle yaw and the mount yaw. Ranges are
+metres along the beam from the sensor; the returned :class:`pcmpc.cloud.LaserScan` is in
+the *sensor* frame (as a ROS driver publishes it). With the default mount the sensor frame
+is the body frame, so ``scan.to_points()`` gives body-frame points as before;
+:meth:`Lidar.body_points` / :meth:`Lidar.body_scan` convert for any mount.
 
 Beam layout: a full circle (``fov_rad == 2π``) has ``num_beams`` beams ``2π / num_beams``
 apart, the last one an increment short of ``angle_min_rad + 2π`` (no duplicate beam);
@@ -13,10 +16,21 @@ vendors specify e.g. 181 beams over 180°).
 
 Measurement model, per beam: the exact range to the first obstacle seen at the sensor
 height, plus Gaussian noise N(0, range_noise_std_m²) (clamped at 0); a return is lost
-(``inf``) when it is beyond ``max_range_m`` (before or after noise) or drops out with
-probability ``dropout_probability``. Returns shorter than ``min_range_m`` are reported as
+(``inf``) when it is beyond ``max_range_m`` (before or after noise); a beam drops out with
+probability ``dropout_probability`` and then reads ``inf`` (default, as before) or ``NaN``
+with ``dropout_as_nan`` (ROS REP 117: +inf = no return within range, NaN = an invalid
+measurement; the presets use it). Returns shorter than ``min_range_m`` are reported as
 measured; ``LaserScan`` treats them as invalid, like a real driver's blind zone. Random
 draws come only from the ``numpy.random.Generator`` given to :class:`Lidar`.
+
+A revolution is instantaneous: every beam sees the world (moving obstacles included) at
+the scan's ``time_s`` (no motion distortion within a revolution).
+
+Presets (:data:`LIDAR_PRESETS`, :meth:`LidarConfig.preset`; sources in
+``docs/simulation.md``): ``default_360`` (the default, 360 beams, 10 m), ``ust10_270``
+(Hokuyo UST-10LX: 270°, 1081 beams 0.25° apart, 0.02-30 m), ``sick_180`` (SICK LMS2xx
+family at 0.5°: 180°, 361 beams, 0.05-30 m), ``depth_camera_87`` (an Intel RealSense
+D435-class depth camera, 87° horizontal, its 424-column mode projected to a scan, 0.2-10 m).
 """
 
 from __future__ import annotations
@@ -31,7 +45,7 @@ from pcmpc._checks import finite_float
 from pcmpc.cloud import LaserScan
 from pcmpc.sim.worlds import World
 
-__all__ = ["LidarConfig", "Lidar"]
+__all__ = ["LidarConfig", "Lidar", "LIDAR_PRESETS"]
 
 _TWO_PI = 2.0 * math.pi
 # fov within this of 2π counts as a full circle (users write 6.2832 or 2*pi).
@@ -55,6 +69,8 @@ class LidarConfig:
     range_noise_std_m: >= 0, standard deviation of additive Gaussian range noise.
     dropout_probability: in [0, 1], per beam.
     mounting_height_m: added to the vehicle z to get the scan height.
+    mount_x_m, mount_y_m, mount_yaw_rad: the sensor's pose in the body frame.
+    dropout_as_nan: a dropped beam reads NaN (REP 117) instead of inf.
     """
 
     num_beams: int = 360
@@ -65,6 +81,17 @@ class LidarConfig:
     range_noise_std_m: float = 0.0
     dropout_probability: float = 0.0
     mounting_height_m: float = 0.0
+    mount_x_m: float = 0.0
+    mount_y_m: float = 0.0
+    mount_yaw_rad: float = 0.0
+    dropout_as_nan: bool = False
+
+    @classmethod
+    def preset(cls, name: str, **overrides: Any) -> "LidarConfig":
+        """The preset ``name`` (a key of :data:`LIDAR_PRESETS`) with fields replaced by ``overrides``."""
+        if name not in LIDAR_PRESETS:
+            raise ValueError(f"unknown lidar preset {name!r}; known: {sorted(LIDAR_PRESETS)}")
+        return cls(**{**LIDAR_PRESETS[name], **overrides})
 
     def __post_init__(self) -> None:
         n = self.num_beams
@@ -104,6 +131,21 @@ class LidarConfig:
             raise ValueError(f"LidarConfig.dropout_probability must be in [0, 1], got {self.dropout_probability!r}")
         object.__setattr__(self, "dropout_probability", p)
         object.__setattr__(self, "mounting_height_m", _number("mounting_height_m", self.mounting_height_m))
+        for name in ("mount_x_m", "mount_y_m", "mount_yaw_rad"):
+            object.__setattr__(self, name, _number(name, getattr(self, name)))
+        if not isinstance(self.dropout_as_nan, (bool, np.bool_)):
+            raise ValueError(f"LidarConfig.dropout_as_nan must be a bool, got {self.dropout_as_nan!r}")
+        object.__setattr__(self, "dropout_as_nan", bool(self.dropout_as_nan))
+
+    @property
+    def mount_is_centred(self) -> bool:
+        """The sensor sits at the body origin (it may still be turned by mount_yaw_rad)."""
+        return self.mount_x_m == 0.0 and self.mount_y_m == 0.0
+
+    @property
+    def angle_max_rad(self) -> float:
+        """Sensor angle of the last beam, radians."""
+        return self.angle_min_rad + self.angle_increment_rad * (self.num_beams - 1)
 
     @property
     def full_circle(self) -> bool:
@@ -120,6 +162,24 @@ class LidarConfig:
     def angles_rad(self) -> np.ndarray:
         """Body-frame beam angles, shape (num_beams,), radians."""
         return self.angle_min_rad + self.angle_increment_rad * np.arange(self.num_beams)
+
+
+_DEG = math.pi / 180.0
+
+#: Named sensor configurations (LidarConfig keyword arguments); sources in docs/simulation.md.
+LIDAR_PRESETS: dict[str, dict[str, Any]] = {
+    # Today's default: a 360° lidar, 1° apart, 10 m.
+    "default_360": {},
+    # Hokuyo UST-10LX (the BARN Jackal's lidar): 270°, 0.25° -> 1081 beams, 0.02-30 m.
+    "ust10_270": dict(num_beams=1081, fov_rad=270.0 * _DEG, min_range_m=0.02, max_range_m=30.0, dropout_as_nan=True),
+    # SICK LMS2xx family at 0.5° resolution: 180° -> 361 beams; 30 m (data sheets: 80 m max,
+    # about 30 m at 10 % remission), 0.05 m blind zone (our choice).
+    "sick_180": dict(num_beams=361, fov_rad=180.0 * _DEG, min_range_m=0.05, max_range_m=30.0, dropout_as_nan=True),
+    # Depth camera (Intel RealSense D435 class): 87° horizontal depth field of view, the
+    # 424 x 240 depth mode's 424 columns as beams (depthimage_to_laserscan style), 0.2-10 m.
+    "depth_camera_87": dict(num_beams=424, fov_rad=87.0 * _DEG, min_range_m=0.2, max_range_m=10.0,
+                            dropout_as_nan=True),
+}
 
 
 class Lidar:
@@ -149,12 +209,28 @@ class Lidar:
     def config(self) -> LidarConfig:
         return self._config
 
-    def scan(self, world: World, position_m: Any, yaw_rad: float = 0.0) -> LaserScan:
-        """One revolution from the vehicle at ``position_m`` (3,) = (x, y, z) metres (or (2,),
-        z = 0) with heading ``yaw_rad``, against ``world``.
+    def sensor_pose(self, position_m: Any, yaw_rad: float) -> tuple[float, float, float]:
+        """World (x, y, yaw) of the sensor for the vehicle at ``position_m`` (2,|3,), ``yaw_rad``."""
+        cfg = self._config
+        c, s = math.cos(yaw_rad), math.sin(yaw_rad)
+        x = float(position_m[0]) + c * cfg.mount_x_m - s * cfg.mount_y_m
+        y = float(position_m[1]) + s * cfg.mount_x_m + c * cfg.mount_y_m
+        return x, y, float(yaw_rad) + cfg.mount_yaw_rad
 
-        Returns a body-frame LaserScan with range_min_m / range_max_m from the config;
-        beams without a return are ``inf``."""
+    def scan(self, world: World, position_m: Any, yaw_rad: float = 0.0, *, time_s: float | None = None) -> LaserScan:
+        """One revolution from the vehicle at ``position_m`` (3,) = (x, y, z) metres (or (2,),
+        z = 0) with heading ``yaw_rad``, against ``world`` at ``time_s`` (seconds; needed
+        when the world has moving obstacles).
+
+        Returns a sensor-frame LaserScan (the body frame for the default mount) with
+        range_min_m / range_max_m from the config; beams without a return are ``inf``."""
+        return self.measure(world, position_m, yaw_rad, time_s=time_s)[0]
+
+    def measure(
+        self, world: World, position_m: Any, yaw_rad: float = 0.0, *, time_s: float | None = None
+    ) -> tuple[LaserScan, np.ndarray]:
+        """:meth:`scan` and the noise-free truth: (scan, true_ranges_m (B,)), the exact range
+        of every beam (inf: nothing within max_range_m), before noise and dropouts."""
         if not isinstance(world, World):
             raise ValueError(f"world must be a World, got {type(world).__name__}")
         pos = np.asarray(position_m, dtype=float)
@@ -165,18 +241,57 @@ class Lidar:
             raise ValueError(f"yaw_rad must be finite, got {yaw_rad!r}")
         cfg = self._config
         z = float(pos[2]) if pos.size == 3 else 0.0
-        ranges = world.raycast(pos[:2], self._angles + yaw, cfg.max_range_m, z + cfg.mounting_height_m)
+        if cfg.mount_x_m or cfg.mount_y_m or cfg.mount_yaw_rad:
+            sx, sy, syaw = self.sensor_pose(pos, yaw)
+            origin = np.array([sx, sy])
+        else:
+            origin, syaw = pos[:2], yaw
+        truth = world.raycast(origin, self._angles + syaw, cfg.max_range_m, z + cfg.mounting_height_m, time_s)
+        truth.setflags(write=False)
+        ranges = truth.copy()
         if cfg.range_noise_std_m > 0:
             hit = np.isfinite(ranges)
             noise = self._rng.normal(0.0, cfg.range_noise_std_m, size=ranges.size)
             ranges = np.where(hit, np.maximum(ranges + noise, 0.0), ranges)
             ranges[ranges > cfg.max_range_m] = math.inf
         if cfg.dropout_probability > 0:
-            ranges[self._rng.random(ranges.size) < cfg.dropout_probability] = math.inf
-        return LaserScan(
+            drop = self._rng.random(ranges.size) < cfg.dropout_probability
+            ranges[drop] = math.nan if cfg.dropout_as_nan else math.inf
+        scan = LaserScan(
             ranges_m=ranges,
             angle_min_rad=cfg.angle_min_rad,
             angle_increment_rad=cfg.angle_increment_rad,
             range_min_m=cfg.min_range_m,
             range_max_m=cfg.max_range_m,
+        )
+        return scan, truth
+
+    def body_points(self, scan: LaserScan) -> np.ndarray:
+        """The returns of a scan of this lidar in the body frame, (P, 2), metres."""
+        pts = scan.to_points()
+        cfg = self._config
+        if not (cfg.mount_x_m or cfg.mount_y_m or cfg.mount_yaw_rad):
+            return pts
+        c, s = math.cos(cfg.mount_yaw_rad), math.sin(cfg.mount_yaw_rad)
+        out = pts @ np.array([[c, s], [-s, c]]) + np.array([cfg.mount_x_m, cfg.mount_y_m])
+        return np.ascontiguousarray(out)
+
+    def body_scan(self, scan: LaserScan) -> LaserScan:
+        """A scan of this lidar as a body-frame LaserScan: the beams turned by the mount yaw.
+        Only for a centred mount (a shifted sensor's beams do not radiate from the body
+        origin); ValueError otherwise."""
+        cfg = self._config
+        if not cfg.mount_is_centred:
+            raise ValueError(
+                f"body_scan: the lidar is mounted off-centre ({cfg.mount_x_m}, {cfg.mount_y_m}) m; "
+                "use body_points for body-frame points"
+            )
+        if cfg.mount_yaw_rad == 0.0:
+            return scan
+        return LaserScan(
+            ranges_m=scan.ranges_m,
+            angle_min_rad=scan.angle_min_rad + cfg.mount_yaw_rad,
+            angle_increment_rad=scan.angle_increment_rad,
+            range_min_m=scan.range_min_m,
+            range_max_m=scan.range_max_m,
         )

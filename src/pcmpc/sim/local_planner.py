@@ -69,8 +69,10 @@ _SQRT2 = math.sqrt(2.0)
 class ScanRecorder:
     """A :class:`Lidar` stand-in that remembers its last scan and the pose of that scan.
 
-    Only ``scan`` and ``config`` are forwarded, so the runner sees a lidar; the random
-    stream of the wrapped lidar is consumed exactly as without the wrapper."""
+    ``scan``, ``measure``, ``config`` and the frame helpers are forwarded, so the runner
+    sees a lidar; the random stream of the wrapped lidar is consumed exactly as without the
+    wrapper. "Last" is the last scan taken (with sensor latency, the controller may still
+    be using an older one)."""
 
     def __init__(self, lidar: Lidar) -> None:
         if not isinstance(lidar, Lidar):
@@ -84,18 +86,30 @@ class ScanRecorder:
     def config(self):
         return self._lidar.config
 
-    def scan(self, world, position_m: Any, yaw_rad: float = 0.0) -> LaserScan:
-        s = self._lidar.scan(world, position_m, yaw_rad)
+    def measure(self, world, position_m: Any, yaw_rad: float = 0.0, *, time_s: float | None = None):
+        s, truth = self._lidar.measure(world, position_m, yaw_rad, time_s=time_s)
         self.last_scan = s
         self.last_position_m = np.array(position_m, dtype=float)
         self.last_yaw_rad = float(yaw_rad)
-        return s
+        return s, truth
+
+    def scan(self, world, position_m: Any, yaw_rad: float = 0.0, *, time_s: float | None = None) -> LaserScan:
+        return self.measure(world, position_m, yaw_rad, time_s=time_s)[0]
+
+    def sensor_pose(self, position_m: Any, yaw_rad: float):
+        return self._lidar.sensor_pose(position_m, yaw_rad)
+
+    def body_points(self, scan: LaserScan) -> np.ndarray:
+        return self._lidar.body_points(scan)
+
+    def body_scan(self, scan: LaserScan) -> LaserScan:
+        return self._lidar.body_scan(scan)
 
     def last_points_world(self) -> np.ndarray:
         """The last scan's valid returns in the world frame, (P, 2); empty before any scan."""
         if self.last_scan is None or self.last_position_m is None:
             return np.zeros((0, 2))
-        pts = self.last_scan.to_points()
+        pts = self._lidar.body_points(self.last_scan)
         c, s = math.cos(self.last_yaw_rad), math.sin(self.last_yaw_rad)
         rot = np.array([[c, -s], [s, c]])
         return pts @ rot.T + self.last_position_m[:2]

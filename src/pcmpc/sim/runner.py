@@ -1,32 +1,47 @@
-"""Closed-loop simulation: world -> lidar -> backup controller -> plant, one revolution per step.
+"""Closed-loop simulation: world -> lidar -> backup controller -> plant.
 
-The loop at every control period T_s (the model's sample time):
+The loop at every control period T_s (the model's sample time), at t_k = k T_s:
 
-1. the plant's true state; an estimate = state + optional Gaussian noise (seeded);
-2. one lidar revolution at the true pose (body frame), with the lidar's own noise;
+1. the plant's true state; the estimate = state + white noise + odometry drift
+   (:mod:`.odometry`, seeded);
+2. the latest delivered lidar scan (:mod:`.timing`: scans are taken every
+   ``scan_period_s`` at the true pose, delivered ``scan_latency_s`` later, stamped with
+   their measurement time; by default a fresh scan at every step, as before);
 3. the waypoint source gives the set-point [p_d, v_d] (world frame);
-4. the backup controller returns the velocity reference (world-aligned);
+4. the backup controller returns the velocity reference (world-aligned); it gets the scan
+   (a body-frame LaserScan, or body-frame points for an off-centre sensor), the estimate,
+   and — when it accepts them — the stamps ``stamp_s`` (scan time), ``odometry_stamp_s``
+   (estimate time) and ``now_s`` (command time), all on the simulation clock;
 5. the plant holds that reference for T_s.
 
 A collision is a true contact of the vehicle body (a disc of ``body_radius_m`` in the
-plane, at the vehicle's altitude) with the world geometry, checked after every step from
-the world itself, never from the lidar. A start position in contact with an obstacle is
-refused with ``ValueError`` rather than run.
+plane, at the vehicle's altitude) with the static geometry or a moving obstacle, checked
+after every step from the world itself, never from the lidar. A start position in
+contact with an obstacle (moving ones at t = 0) is refused with ``ValueError``.
+
+Truth per step (the RunLog): clearances to the static geometry and to each moving
+obstacle, contact, and the unseen-space check (:mod:`.coverage`): how many predicted
+positions of the command lie outside the space the sensor truly observed in the last
+``coverage_memory_s`` seconds plus the vehicle's own disc.
 """
 
 from __future__ import annotations
 
 import enum
+import inspect
 import math
 from dataclasses import dataclass, field
 from typing import Any, Callable, Protocol, Sequence
 
 import numpy as np
 
-from .._checks import positive_float, vector
+from .._checks import finite_float, positive_float, vector
 from ..controller import BackupController, Waypoint
+from .coverage import CoverageMemory
 from .lidar import Lidar
+from .odometry import OdometryModel
 from .plants import Plant
+from .timing import ScanSchedule, SensorPipeline
 from .worlds import World
 
 __all__ = [
@@ -38,6 +53,10 @@ __all__ = [
     "WaypointList",
     "run_closed_loop",
 ]
+
+
+_CHECK_FRAMES = ("estimate", "physical")
+_STAMP_ARGS = ("stamp_s", "odometry_stamp_s", "now_s")
 
 
 class Termination(str, enum.Enum):
@@ -56,8 +75,21 @@ class RunConfig:
     duration_s: simulated time limit. goal_tolerance_m: 3D distance to the final waypoint
     that counts as reached. body_radius_m: the vehicle's collision disc. stuck_window_s /
     stuck_distance_m: STUCK when the vehicle moved less than this in the last window (0
-    disables). position_noise_std_m / velocity_noise_std_mps: estimate noise. seed: for
-    the estimate noise (the lidar and plant have their own generators).
+    disables). position_noise_std_m / velocity_noise_std_mps / yaw_noise_std_rad: white
+    estimate noise; odometry_position_random_walk_m_per_sqrt_s /
+    odometry_yaw_random_walk_rad_per_sqrt_s: odometry drift (:mod:`.odometry`). seed: for
+    the estimate noise and drift (the lidar and plant have their own generators).
+    stop_on_collision: end the run at the first contact.
+
+    Timing (:mod:`.timing`): scan_period_s (None: the control period), scan_latency_s
+    (>= 0), scan_phase_s (time of a scan; None: -scan_latency_s).
+    coverage_memory_s (>= 0): how long a scan counts as observed space in the unseen-space
+    check. unseen_check_frame: how the command's predicted positions (local frame) are
+    placed in the world for that check: "estimate" (by the estimated pose, what the
+    controller believes) or "physical" (from the true position, turned by the estimated
+    yaw: where the vehicle goes if it follows the prediction; no spurious entries from
+    estimate noise). stamped: pass the stamps to ``controller.step`` (None: when its
+    signature accepts ``stamp_s``, ``odometry_stamp_s`` and ``now_s``).
     """
 
     duration_s: float = 30.0
@@ -69,12 +101,33 @@ class RunConfig:
     velocity_noise_std_mps: float = 0.0
     stop_on_collision: bool = True
     seed: int = 0
+    yaw_noise_std_rad: float = 0.0
+    odometry_position_random_walk_m_per_sqrt_s: float = 0.0
+    odometry_yaw_random_walk_rad_per_sqrt_s: float = 0.0
+    scan_period_s: float | None = None
+    scan_latency_s: float = 0.0
+    scan_phase_s: float | None = None
+    coverage_memory_s: float = 0.0
+    unseen_check_frame: str = "estimate"
+    stamped: bool | None = None
 
     def __post_init__(self) -> None:
         for name in ("duration_s", "goal_tolerance_m", "body_radius_m"):
             object.__setattr__(self, name, positive_float(f"run.{name}", getattr(self, name)))
-        for name in ("stuck_window_s", "stuck_distance_m", "position_noise_std_m", "velocity_noise_std_mps"):
+        for name in (
+            "stuck_window_s", "stuck_distance_m", "position_noise_std_m", "velocity_noise_std_mps",
+            "yaw_noise_std_rad", "odometry_position_random_walk_m_per_sqrt_s",
+            "odometry_yaw_random_walk_rad_per_sqrt_s", "scan_latency_s", "coverage_memory_s",
+        ):
             object.__setattr__(self, name, positive_float(f"run.{name}", getattr(self, name), allow_zero=True))
+        if self.scan_period_s is not None:
+            object.__setattr__(self, "scan_period_s", positive_float("run.scan_period_s", self.scan_period_s))
+        if self.scan_phase_s is not None:
+            object.__setattr__(self, "scan_phase_s", finite_float("run.scan_phase_s", self.scan_phase_s))
+        if self.unseen_check_frame not in _CHECK_FRAMES:
+            raise ValueError(f"run.unseen_check_frame must be one of {_CHECK_FRAMES}, got {self.unseen_check_frame!r}")
+        if self.stamped is not None and not isinstance(self.stamped, (bool, np.bool_)):
+            raise ValueError(f"run.stamped must be true, false or None, got {self.stamped!r}")
 
 
 class WaypointSource(Protocol):
@@ -133,11 +186,25 @@ class RunLog:
     time_s (K,); position_m, velocity_mps (K, 3) true state, world frame; yaw_rad (K,);
     command_mps (K, 3) velocity reference sent, world-aligned; predicted_positions_m
     (K, N+1, 3) the controller's prediction placed in the world frame; cloud_size (K,);
-    min_lidar_distance_m (K,) smallest valid range of the revolution (inf if none);
-    min_true_distance_m (K,) distance from the vehicle centre to the world, horizontal;
+    min_lidar_distance_m (K,) smallest valid range of the scan used (inf if none);
+    min_true_distance_m (K,) distance from the vehicle centre to the *static* world,
+    horizontal (as before moving obstacles existed);
     solve_time_s (K,); inner_iterations (K,); status (K,) CommandStatus values;
-    clouds_world: K arrays (P_k, 2) of lidar points in the world frame.
+    clouds_world: K arrays (P_k, 2) of the used scan's points in the world frame (placed
+    by the true pose at the scan time).
     final_position_m (3,): state after the last action. termination: Termination.
+
+    Truth and timing (all metres / seconds):
+    static_clearance_m (K,): min_true_distance_m - body_radius_m, the gap between the
+      body disc and the static geometry (< 0: contact; >= -body_radius_m because the
+      distance is 0 inside an obstacle);
+    moving_clearance_m (K, M): the same per moving obstacle (centre distance minus body
+      radius; inf while an obstacle is not in the world), M = len(moving_names);
+    contact (K,) bool: any clearance < 0 at step k;
+    unseen_entries (K,) int: predicted positions of the command (of N + 1) outside the
+      truly observed space (module docstring; RunConfig.unseen_check_frame);
+    scan_stamp_s (K,): measurement time of the scan used; estimate_position_m (K, 3),
+      estimate_yaw_rad (K,): what the controller was given.
     """
 
     time_s: np.ndarray
@@ -163,6 +230,14 @@ class RunLog:
     world: World
     plant: str
     name: str = ""
+    static_clearance_m: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    moving_clearance_m: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
+    moving_names: tuple[str, ...] = ()
+    contact: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
+    unseen_entries: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
+    scan_stamp_s: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    estimate_position_m: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    estimate_yaw_rad: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
     @property
     def steps(self) -> int:
@@ -191,6 +266,23 @@ def _rot2(yaw: float) -> np.ndarray:
     return np.array([[c, -s], [s, c]])
 
 
+def _accepts_stamps(controller: Any) -> bool:
+    try:
+        params = inspect.signature(controller.step).parameters
+    except (TypeError, ValueError):
+        return False
+    if any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params.values()):
+        return True
+    return all(name in params for name in _STAMP_ARGS)
+
+
+def _moving_gap(world: World, p: np.ndarray, time_s: float) -> np.ndarray:
+    """Centre distance (M,) from p to each moving obstacle at time_s (inf when absent)."""
+    if not world.has_moving:
+        return np.zeros(0)
+    return world.moving.distances(p[None, :2], time_s, height_m=p[2])[0]
+
+
 def run_closed_loop(
     world: World,
     controller: BackupController,
@@ -208,42 +300,74 @@ def run_closed_loop(
 
     waypoints: a WaypointSource, or a Waypoint / (3,) / (6,) for a fixed set-point.
     start_m: start position (3,), world frame, at rest. on_step(k, total): progress hook.
-    Raises ValueError if the start is in contact with an obstacle.
+    Raises ValueError if the start is in contact with an obstacle, or if
+    ``config.stamped`` is True for a controller whose ``step`` takes no stamps.
     """
     cfg = config or RunConfig()
     if not callable(waypoints):
         waypoints = FixedWaypoint(Waypoint.coerce(waypoints))
     start = vector("start_m", start_m, 3)
-    clearance = float(world.distance(start[None, :2], height_m=start[2])[0])
+    clearance = float(world.static_distance(start[None, :2], height_m=start[2])[0])
+    moving0 = _moving_gap(world, start, 0.0)
+    if moving0.size and moving0.min() < clearance:
+        clearance = float(moving0.min())
     if clearance < cfg.body_radius_m:
         raise ValueError(
             f"start position {start.tolist()} is in contact with an obstacle of {world.source or 'the world'}: "
             f"clearance {clearance:.3f} m < body radius {cfg.body_radius_m} m"
         )
+    stamped = _accepts_stamps(controller) if cfg.stamped is None else bool(cfg.stamped)
+    if stamped and not _accepts_stamps(controller):
+        raise ValueError(
+            f"run.stamped is true but {type(controller).__name__}.step takes no {', '.join(_STAMP_ARGS)} arguments"
+        )
     rng = np.random.default_rng(cfg.seed)
+    odometry = OdometryModel(cfg, rng)
     ts = controller.config.model.sample_time_s
     total = int(math.ceil(cfg.duration_s / ts - 1e-9))
     controller.reset()
     state = plant.reset(start, np.zeros(3), start_yaw_rad)
     goal = waypoints.final.position_m
+    latency = cfg.scan_latency_s
+    schedule = ScanSchedule(
+        cfg.scan_period_s if cfg.scan_period_s is not None else ts,
+        latency,
+        -latency if cfg.scan_phase_s is None else cfg.scan_phase_s,
+    )
+    sensors = SensorPipeline(world, lidar, schedule)
+    coverage = CoverageMemory(cfg.coverage_memory_s)
+    body_r = cfg.body_radius_m
     rows: dict[str, list] = {k: [] for k in (
-        "t", "p", "v", "yaw", "cmd", "pred", "n", "dl", "dt", "ts", "it", "st", "cloud")}
+        "t", "p", "v", "yaw", "cmd", "pred", "n", "dl", "dt", "ts", "it", "st", "cloud",
+        "mc", "unseen", "stamp", "pe", "ye")}
     termination = Termination.TIMEOUT
     window = int(round(cfg.stuck_window_s / ts)) if cfg.stuck_window_s > 0 else 0
     for k in range(total):
+        t = state.time_s
         p, v, yaw = state.position_m, state.velocity_mps, state.yaw_rad
-        p_est = p + rng.normal(0.0, cfg.position_noise_std_m, 3) if cfg.position_noise_std_m else p
-        v_est = v + rng.normal(0.0, cfg.velocity_noise_std_mps, 3) if cfg.velocity_noise_std_mps else v
-        scan = lidar.scan(world, p, yaw)
-        wp = waypoints(state.time_s, p_est)
-        cmd = controller.step(v_est, wp, scan, position_m=p_est, yaw_rad=yaw)
-        pts_local = scan.to_points()
-        R2 = _rot2(yaw)
+        p_est, v_est, yaw_est = odometry.estimate(p, v, yaw)
+        sensors.take_due(t, p, yaw)
+        for taken in sensors.deliver(t):
+            coverage.add(taken.observed)
+        used = sensors.latest
+        scan = used.scan
+        wp = waypoints(t, p_est)
+        kwargs: dict[str, Any] = {"position_m": p_est, "yaw_rad": yaw_est}
+        if stamped:
+            kwargs.update(stamp_s=used.time_s, odometry_stamp_s=t, now_s=t)
+        cmd = controller.step(v_est, wp, used.controller_input, **kwargs)
+        R2 = _rot2(yaw_est)
         pred_world = cmd.predicted_positions_m.copy()
         pred_world[:, :2] = pred_world[:, :2] @ R2.T + p_est[:2]
         pred_world[:, 2] += p_est[2]
+        if cfg.unseen_check_frame == "estimate":
+            check_xy = pred_world[:, :2]
+        else:
+            check_xy = cmd.predicted_positions_m[:, :2] @ R2.T + p[:2]
+        own_disc = np.array([[p[0], p[1], body_r]])
+        unseen = int(np.count_nonzero(~coverage.observed(check_xy, t, own_disc)))
         ranges = scan.ranges_m[scan.valid_mask()]
-        rows["t"].append(state.time_s)
+        rows["t"].append(t)
         rows["p"].append(p)
         rows["v"].append(v)
         rows["yaw"].append(yaw)
@@ -251,16 +375,27 @@ def run_closed_loop(
         rows["pred"].append(pred_world)
         rows["n"].append(cmd.cloud_size)
         rows["dl"].append(float(ranges.min()) if ranges.size else math.inf)
-        rows["dt"].append(float(world.distance(p[None, :2], height_m=p[2])[0]))
+        rows["dt"].append(float(world.static_distance(p[None, :2], height_m=p[2])[0]))
         rows["ts"].append(cmd.solve.solve_time_s)
         rows["it"].append(cmd.solve.inner_iterations)
         rows["st"].append(cmd.status.value)
-        rows["cloud"].append(pts_local @ R2.T + p[:2])
+        rows["cloud"].append(used.points_world_m())
+        rows["mc"].append(_moving_gap(world, p, t) - body_r)
+        rows["unseen"].append(unseen)
+        rows["stamp"].append(used.time_s)
+        rows["pe"].append(p_est)
+        rows["ye"].append(yaw_est)
+        sensors.take_within(t, ts, plant, cmd.velocity_mps)
         state = plant.step(cmd.velocity_mps, ts)
+        odometry.advance(ts)
         if on_step is not None:
             on_step(k + 1, total)
         pos = state.position_m
-        if float(world.distance(pos[None, :2], height_m=pos[2])[0]) < cfg.body_radius_m:
+        gap = float(world.static_distance(pos[None, :2], height_m=pos[2])[0])
+        mg = _moving_gap(world, pos, state.time_s)
+        if mg.size:
+            gap = min(gap, float(mg.min()))
+        if gap < body_r:
             termination = Termination.COLLISION
             if cfg.stop_on_collision:
                 break
@@ -272,6 +407,13 @@ def run_closed_loop(
             if np.linalg.norm(pos - past) < cfg.stuck_distance_m:
                 termination = Termination.STUCK if termination is not Termination.COLLISION else termination
                 break
+    dt = np.array(rows["dt"])
+    n_moving = len(world.moving)
+    moving_clear = np.array(rows["mc"], dtype=float).reshape(len(rows["mc"]), n_moving)
+    static_clear = dt - body_r
+    contact = static_clear < 0
+    if n_moving:
+        contact = contact | (moving_clear.min(axis=1) < 0)
     return RunLog(
         time_s=np.array(rows["t"]),
         position_m=np.array(rows["p"]).reshape(-1, 3),
@@ -281,7 +423,7 @@ def run_closed_loop(
         predicted_positions_m=np.array(rows["pred"]),
         cloud_size=np.array(rows["n"], dtype=int),
         min_lidar_distance_m=np.array(rows["dl"]),
-        min_true_distance_m=np.array(rows["dt"]),
+        min_true_distance_m=dt,
         solve_time_s=np.array(rows["ts"]),
         inner_iterations=np.array(rows["it"], dtype=int),
         status=tuple(rows["st"]),
@@ -291,9 +433,17 @@ def run_closed_loop(
         goal_m=np.array(goal),
         start_m=start,
         safety_distance_m=controller.config.safety.distance_m,
-        body_radius_m=cfg.body_radius_m,
+        body_radius_m=body_r,
         sample_time_s=ts,
         world=world,
         plant=plant.name,
         name=name,
+        static_clearance_m=static_clear,
+        moving_clearance_m=moving_clear,
+        moving_names=world.moving.names,
+        contact=np.asarray(contact, dtype=bool),
+        unseen_entries=np.array(rows["unseen"], dtype=int),
+        scan_stamp_s=np.array(rows["stamp"]),
+        estimate_position_m=np.array(rows["pe"]).reshape(-1, 3),
+        estimate_yaw_rad=np.array(rows["ye"]),
     )
