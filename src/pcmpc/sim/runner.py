@@ -79,7 +79,9 @@ class RunConfig:
     estimate noise; odometry_position_random_walk_m_per_sqrt_s /
     odometry_yaw_random_walk_rad_per_sqrt_s: odometry drift (:mod:`.odometry`). seed: for
     the estimate noise and drift (the lidar and plant have their own generators).
-    stop_on_collision: end the run at the first contact.
+    stop_on_collision: end the run at the first contact. stop_at_goal: end the run when
+    within goal_tolerance_m of the final waypoint (False: hold the set-point until
+    duration_s, e.g. while walkers come at the vehicle).
 
     Timing (:mod:`.timing`): scan_period_s (None: the control period), scan_latency_s
     (>= 0), scan_phase_s (time of a scan; None: -scan_latency_s).
@@ -110,6 +112,7 @@ class RunConfig:
     coverage_memory_s: float = 0.0
     unseen_check_frame: str = "estimate"
     stamped: bool | None = None
+    stop_at_goal: bool = True
 
     def __post_init__(self) -> None:
         for name in ("duration_s", "goal_tolerance_m", "body_radius_m"):
@@ -399,7 +402,7 @@ def run_closed_loop(
             termination = Termination.COLLISION
             if cfg.stop_on_collision:
                 break
-        if np.linalg.norm(pos - goal) <= cfg.goal_tolerance_m:
+        if cfg.stop_at_goal and np.linalg.norm(pos - goal) <= cfg.goal_tolerance_m:
             termination = Termination.REACHED if termination is not Termination.COLLISION else termination
             break
         if window and k + 1 >= window:

@@ -1,0 +1,13 @@
+# Paper scenario A with a partial field of view (issue 12 target): preset ust10_270.
+base: A
+name: A_270
+title: Scenario A, ust10_270 sensor
+description: >-
+  Scenario A seen by the ust10_270 preset (pcmpc.sim.lidar), facing the direction of
+  travel (+y, turned 0.25° so that clouds of obstacles dead ahead are not mirror-symmetric).
+  The unseen-space check counts predicted positions outside the space the sensor saw in
+  the last 3 s.
+expect: safe
+start_yaw_rad: 1.575159
+coverage_memory_s: 3.0
+lidar: {preset: ust10_270}
