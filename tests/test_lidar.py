@@ -329,3 +329,92 @@ def test_scan_sees_shared_worlds(rel, pos, options):
     lidar = Lidar(LidarConfig())
     s = lidar.scan(w, pos)
     assert s.valid_mask().sum() > 30  # it does see the world
+
+
+# ---------------------------------------------------------------------------------------
+# Presets, mount pose, REP 117 dropouts, scans at a time (moving obstacles)
+# ---------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    "name, beams, fov_deg, rmin, rmax",
+    [
+        ("default_360", 360, 360.0, 0.05, 10.0),
+        ("ust10_270", 1081, 270.0, 0.02, 30.0),
+        ("sick_180", 361, 180.0, 0.05, 30.0),
+        ("depth_camera_87", 424, 87.0, 0.2, 10.0),
+    ],
+)
+def test_presets_beams_and_angle_limits(name, beams, fov_deg, rmin, rmax):
+    cfg = LidarConfig.preset(name)
+    assert cfg.num_beams == beams
+    assert (cfg.min_range_m, cfg.max_range_m) == (rmin, rmax)
+    scan = Lidar(cfg).scan(World(), [0.0, 0.0, 0.0])
+    assert scan.ranges_m.size == beams and scan.range_max_m == rmax
+    half = math.radians(fov_deg) / 2
+    if fov_deg == 360.0:
+        assert scan.angle_min_rad == pytest.approx(-math.pi)
+        assert scan.angle_increment_rad == pytest.approx(2 * math.pi / beams)
+    else:
+        # Both ends included: angle_max = -angle_min = fov / 2 (1081 beams over 270° = 0.25°).
+        assert scan.angle_min_rad == pytest.approx(-half)
+        assert scan.angles_rad[-1] == pytest.approx(half)
+        assert cfg.angle_max_rad == pytest.approx(half)
+    assert np.all(np.isposinf(scan.ranges_m))  # nothing in range: +inf (REP 117)
+
+
+def test_preset_overrides_and_unknown_name():
+    cfg = LidarConfig.preset("ust10_270", mount_x_m=-0.065, range_noise_std_m=0.01)
+    assert cfg.num_beams == 1081 and cfg.mount_x_m == -0.065 and cfg.range_noise_std_m == 0.01
+    with pytest.raises(ValueError, match="unknown lidar preset"):
+        LidarConfig.preset("velodyne")
+
+
+def test_mount_pose_offsets_the_sensor_and_body_points_undo_it():
+    # Wall face at x = 2. A sensor 0.5 m ahead of the centre, turned 90° (looking +y from
+    # the body's view, i.e. along world +x for a vehicle at yaw -90°).
+    w = world_from_obstacles([{"type": "wall", "start": [2.1, -5], "end": [2.1, 5], "thickness": 0.2}])
+    cfg = LidarConfig(num_beams=4, mount_x_m=0.0, mount_y_m=0.5, mount_yaw_rad=math.pi / 2)
+    lidar = Lidar(cfg)
+    # Vehicle at the origin with yaw -90°: body +y is world +x, so the sensor sits at
+    # world (0.5, 0) and its beam 2 (sensor angle 0) points along world +x: range 1.5.
+    s = lidar.scan(w, [0.0, 0.0, 0.0], -math.pi / 2)
+    assert lidar.sensor_pose([0.0, 0.0], -math.pi / 2) == pytest.approx((0.5, 0.0, 0.0))
+    assert s.ranges_m[2] == pytest.approx(1.5)
+    # In the body frame the hit is at (0, 2): body +y (0.5 mount + 1.5 range).
+    pts = lidar.body_points(s)
+    assert any(np.allclose(p, [0.0, 2.0]) for p in pts)
+    with pytest.raises(ValueError, match="off-centre"):
+        lidar.body_scan(s)
+    turned = Lidar(LidarConfig(num_beams=4, mount_yaw_rad=0.3))
+    bs = turned.body_scan(turned.scan(w, [0.0, 0.0, 0.0]))
+    assert bs.angle_min_rad == pytest.approx(-math.pi + 0.3)
+
+
+def test_dropouts_as_nan_follow_rep_117():
+    inside = world_from_obstacles([
+        {"type": "wall", "start": [-3, -3], "end": [3, -3], "thickness": 0.2},
+        {"type": "wall", "start": [3, -3], "end": [3, 3], "thickness": 0.2},
+        {"type": "wall", "start": [3, 3], "end": [-3, 3], "thickness": 0.2},
+        {"type": "wall", "start": [-3, 3], "end": [-3, -3], "thickness": 0.2},
+    ])
+    lidar = Lidar(LidarConfig(num_beams=720, dropout_probability=0.3, dropout_as_nan=True),
+                  rng=np.random.default_rng(2))
+    scan, truth = lidar.measure(inside, [0.0, 0.0, 0.0])
+    r = scan.ranges_m
+    # Every beam hits the room: NaN beams are exactly the dropouts, the rest exact.
+    assert np.isnan(r).any() and not np.isinf(r).any()
+    np.testing.assert_array_equal(r[~np.isnan(r)], truth[~np.isnan(r)])
+    assert np.isfinite(truth).all()
+    assert scan.to_points().shape[0] == int(np.count_nonzero(~np.isnan(r)))
+
+
+def test_scan_at_a_time_sees_the_moving_disc_there():
+    from pcmpc.sim.worlds import ConstantVelocity, Disc, MovingObstacle
+
+    w = World(moving=(MovingObstacle(Disc(0.5), ConstantVelocity((10.0, 0.0), (-2.0, 0.0))),))
+    lidar = Lidar(LidarConfig(num_beams=4))
+    # Beam 2 points along +x; at t = 3 the disc centre is at x = 4: range 3.5.
+    assert lidar.scan(w, [0.0, 0.0, 0.0], time_s=3.0).ranges_m[2] == pytest.approx(3.5)
+    with pytest.raises(ValueError, match="time_s"):
+        lidar.scan(w, [0.0, 0.0, 0.0])
