@@ -99,7 +99,9 @@ class SensorPipeline:
         """Take every scan due at or before ``now_s`` from this pose (the start pose at
         t = 0 for scans at t <= 0; the current pose when a scan time is a control time)."""
         while self._schedule.time_s(self._next) <= now_s + TIME_EPS_S:
-            self._take(self._schedule.time_s(self._next), position_m, yaw_rad)
+            s = self._schedule.time_s(self._next)
+            # A scan at a control time carries that time exactly (no 1e-15 s stamp "in the future").
+            self._take(now_s if abs(s - now_s) <= TIME_EPS_S else s, position_m, yaw_rad)
             self._next += 1
 
     def take_within(self, start_s: float, duration_s: float, plant, command_mps: np.ndarray) -> None:
