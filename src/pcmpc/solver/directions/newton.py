@@ -44,7 +44,7 @@ import numba as nb
 import numpy as np
 
 from ...kernel_data import AUGMENTED_STATE_SIZE as _NS
-from ...problem import FIRST_CONSTRAINED_STEP, neighbour_list_at, rollout_kernel
+from ...problem import FIRST_CONSTRAINED_STEP, extra_count, extra_point, neighbour_list_at, rollout_kernel
 from .riccati import riccati_direction_kernel
 
 __all__ = ["DIRECTION_LBFGS", "DIRECTION_NEWTON", "DIRECTION_GAUSS_NEWTON", "ENTRY_DEPTH_M",
@@ -80,6 +80,7 @@ def position_hessians_kernel(u, ocp, pen, lists, ro, H2):  # pragma: no cover - 
     c = pen.c
     d2 = ocp.distance_m * ocp.distance_m
     gs = 0.5 / ocp.distance_m
+    has_extra = ocp.movers.shape[1] > 0 or ocp.aux.shape[0] > 0
     rollout_kernel(u, ocp.v0, ocp.dyn, P, ro.V)
     for j in range(n + 1):
         for a in range(2):
@@ -109,6 +110,22 @@ def position_hessians_kernel(u, ocp, pen, lists, ro, H2):  # pragma: no cover - 
                 hxy += k4 * dx * dy
                 hyy += k4 * dy * dy
                 curv -= 2.0 * gs * w
+        if has_extra:
+            # Moving obstacles and auxiliary points: the same terms with their distances.
+            for m in range(extra_count(ocp, j)):
+                ox, oy, dk = extra_point(ocp, j, m)
+                dx = px - ox
+                dy = py - oy
+                r2 = dx * dx + dy * dy
+                if r2 < dk * dk:
+                    gk = 0.5 / dk
+                    w = c * gk * (dk * dk - r2)
+                    kk = c * 4.0 * gk * gk
+                    active += 1
+                    hxx += kk * dx * dx
+                    hxy += kk * dx * dy
+                    hyy += kk * dy * dy
+                    curv -= 2.0 * gk * w
         H2[j, 0, 0, 0] = hxx
         H2[j, 0, 0, 1] = hxy
         H2[j, 0, 1, 0] = hxy
@@ -179,6 +196,7 @@ def step_cap_kernel(d, ocp, pen, lists, margin, depth, ro):  # pragma: no cover
     P = ro.P
     DP = ro.LP
     DV = ro.LV
+    has_extra = ocp.movers.shape[1] > 0 or ocp.aux.shape[0] > 0
     t = dyn[0]
     a = dyn[1]
     kv = dyn[2]
@@ -220,4 +238,28 @@ def step_cap_kernel(d, ocp, pen, lists, margin, depth, ro):  # pragma: no cover
             te = (-b - np.sqrt(disc)) / aa
             if 0.0 < te < tau:
                 tau = te
+        if has_extra:
+            # Moving obstacles and auxiliary points inactive at x, with their distances.
+            for mm in range(extra_count(ocp, j)):
+                ox, oy, dk = extra_point(ocp, j, mm)
+                tau = _entry_time(px - ox, py - oy, ex, ey, aa, dk, depth, tau)
     return tau
+
+
+@nb.njit(cache=True, nogil=True, inline="always")
+def _entry_time(dx, dy, ex, ey, aa, dist, depth, tau):  # pragma: no cover - compiled
+    """min(tau, first t in (0, tau) at which p + t e enters the (dist - depth)-disc of a
+    point at offset (dx, dy) = p - o that is inactive at p (|p - o| >= dist); aa = |e|^2."""
+    b = dx * ex + dy * ey
+    if b >= 0.0:
+        return tau
+    r2 = dx * dx + dy * dy
+    if r2 < dist * dist:
+        return tau  # active: the model knows it
+    rho = dist - depth
+    rho2 = rho * rho if rho > 0.0 else 0.0
+    disc = b * b - aa * (r2 - rho2)
+    if disc < 0.0:
+        return tau
+    te = (-b - np.sqrt(disc)) / aa
+    return te if 0.0 < te < tau else tau
