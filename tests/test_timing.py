@@ -11,7 +11,9 @@ from pcmpc.controller import UnstampedWarning
 from pcmpc.model import propagate, simulate
 from pcmpc.timing import FUTURE_TOLERANCE_S, PoseHistory, step_times
 
-CFG = ControllerConfig(horizon_steps=12)
+# Latency compensation alone: the perception layer (tracks, memory, unknown space) is off,
+# so the static cloud reaches the OCP as given (tests/test_perception_controller.py has it on).
+CFG = ControllerConfig(horizon_steps=12, perception={"enabled": False})
 CLOUD = np.array([[1.3, 0.2], [1.35, -0.1], [1.5, 0.6], [-0.9, 0.9]])
 NEAR = np.array([[0.8, 0.1], [0.85, -0.25], [0.75, 0.4]])
 

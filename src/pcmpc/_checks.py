@@ -3,6 +3,8 @@ messages that name the field and the value."""
 
 from __future__ import annotations
 
+import dataclasses
+import enum
 import math
 from pathlib import Path
 from typing import Any
@@ -10,7 +12,8 @@ from typing import Any
 import numpy as np
 import yaml
 
-__all__ = ["finite_float", "positive_float", "real_array", "vector", "read_yaml"]
+__all__ = ["finite_float", "positive_float", "int_at_least", "choice", "real_array", "vector", "read_yaml",
+           "to_plain", "dataclass_from_dict"]
 
 
 def finite_float(name: str, value: Any) -> float:
@@ -32,6 +35,50 @@ def positive_float(name: str, value: Any, *, allow_zero: bool = False) -> float:
     if out < 0 or (out == 0 and not allow_zero):
         raise ValueError(f"{name} must be {'>= 0' if allow_zero else '> 0'}, got {value!r}")
     return out
+
+
+def int_at_least(name: str, value: Any, low: int) -> int:
+    """An integer >= low; integral floats (3.0) are accepted, booleans are not."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer, float)):
+        raise ValueError(f"{name} must be an integer, got {value!r}")
+    if isinstance(value, float):
+        if not value.is_integer():
+            raise ValueError(f"{name} must be an integer, got {value!r}")
+        value = int(value)
+    if value < low:
+        raise ValueError(f"{name} must be >= {low}, got {value!r}")
+    return int(value)
+
+
+def choice(name: str, value: Any, cls: type[enum.Enum]) -> Any:
+    """``value`` as a member of the string enum ``cls``, or a ValueError listing the choices."""
+    try:
+        return cls(value)
+    except ValueError:
+        allowed = ", ".join(m.value for m in cls)
+        raise ValueError(f"{name} must be one of {allowed}, got {value!r}") from None
+
+
+def to_plain(obj: Any) -> Any:
+    """A dataclass tree as plain data (dicts, lists, floats, strings): the YAML schema."""
+    if dataclasses.is_dataclass(obj):
+        return {f.name: to_plain(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
+    if isinstance(obj, enum.Enum):
+        return obj.value
+    if isinstance(obj, tuple):
+        return [to_plain(x) for x in obj]
+    return obj
+
+
+def dataclass_from_dict(cls: type, data: Any, where: str) -> Any:
+    """cls(**data), refusing a non-mapping and unknown keys by name (missing keys take defaults)."""
+    if not isinstance(data, dict):
+        raise ValueError(f"{where} must be a mapping, got {data!r}")
+    names = {f.name for f in dataclasses.fields(cls)}
+    unknown = sorted(set(data) - names)
+    if unknown:
+        raise ValueError(f"{where}: unknown key(s) {unknown}; allowed: {sorted(names)}")
+    return cls(**data)
 
 
 def real_array(name: str, value: Any) -> np.ndarray:

@@ -19,7 +19,18 @@ from typing import Any
 import numpy as np
 import yaml
 
-from ._checks import finite_float, positive_float, read_yaml, real_array, vector
+from ._checks import (
+    choice,
+    dataclass_from_dict,
+    finite_float,
+    int_at_least,
+    positive_float,
+    read_yaml,
+    real_array,
+    to_plain,
+    vector,
+)
+from .perception.config import PerceptionConfig
 
 __all__ = [
     "ModelConfig",
@@ -47,14 +58,7 @@ def _positive(owner: str, name: str, value: Any, *, allow_zero: bool = False) ->
 
 
 def _int_at_least(owner: str, name: str, value: Any, low: int) -> int:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
-        if isinstance(value, float) and value.is_integer():
-            value = int(value)
-        else:
-            raise ValueError(f"{owner}.{name} must be an integer, got {value!r}")
-    if value < low:
-        raise ValueError(f"{owner}.{name} must be >= {low}, got {value!r}")
-    return int(value)
+    return int_at_least(f"{owner}.{name}", value, low)
 
 
 def _vector(owner: str, name: str, value: Any, size: int) -> tuple[float, ...]:
@@ -182,11 +186,7 @@ class InputLimits:
 
 def _choice(section: str, name: str, value, cls: type[enum.Enum]):
     """value as a member of the string enum cls, or a ValueError naming the field."""
-    try:
-        return cls(value)
-    except ValueError:
-        allowed = ", ".join(m.value for m in cls)
-        raise ValueError(f"{section}.{name} must be one of {allowed}, got {value!r}") from None
+    return choice(f"{section}.{name}", value, cls)
 
 
 class Fallback(str, enum.Enum):
@@ -347,6 +347,7 @@ class ControllerConfig:
     safety: SafetyConfig = field(default_factory=SafetyConfig)
     solver: SolverConfig = field(default_factory=SolverConfig)
     cloud: CloudConfig = field(default_factory=CloudConfig)
+    perception: PerceptionConfig = field(default_factory=PerceptionConfig)
     horizon_steps: int = 20
 
     def __post_init__(self) -> None:
@@ -357,10 +358,12 @@ class ControllerConfig:
             ("safety", SafetyConfig),
             ("solver", SolverConfig),
             ("cloud", CloudConfig),
+            ("perception", PerceptionConfig),
         ):
             value = getattr(self, name)
             if isinstance(value, dict):
-                object.__setattr__(self, name, _from_dict(cls, value, name))
+                object.__setattr__(self, name, cls.from_dict(value) if cls is PerceptionConfig
+                                   else _from_dict(cls, value, name))
             elif not isinstance(value, cls):
                 raise ValueError(f"{name} must be a {cls.__name__} or a mapping, got {value!r}")
         object.__setattr__(self, "horizon_steps", _int_at_least("controller", "horizon_steps", self.horizon_steps, 2))
@@ -380,24 +383,8 @@ class ControllerConfig:
         return _from_dict(cls, data, "config")
 
 
-def _to_plain(obj: Any) -> Any:
-    if dataclasses.is_dataclass(obj):
-        return {f.name: _to_plain(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
-    if isinstance(obj, enum.Enum):
-        return obj.value
-    if isinstance(obj, tuple):
-        return [_to_plain(x) for x in obj]
-    return obj
-
-
-def _from_dict(cls: type, data: Any, where: str) -> Any:
-    if not isinstance(data, dict):
-        raise ValueError(f"{where} must be a mapping, got {data!r}")
-    names = {f.name for f in dataclasses.fields(cls)}
-    unknown = sorted(set(data) - names)
-    if unknown:
-        raise ValueError(f"{where}: unknown key(s) {unknown}; allowed: {sorted(names)}")
-    return cls(**data)
+_to_plain = to_plain
+_from_dict = dataclass_from_dict
 
 
 def load_config(path: str | Path) -> ControllerConfig:

@@ -28,7 +28,8 @@ from ._checks import finite_float, positive_float, real_array, vector
 from .cloud import LaserScan, as_cloud
 from .config import ControllerConfig, Fallback
 from .model import propagate
-from .problem import Problem
+from .perception import FieldOfView, Measurement, Perception, Pose2D, TrackedObstacle
+from .problem import FIRST_CONSTRAINED_STEP, Problem
 from .solver import PenaltySolver, SolveResult, SolveStatus, Solver
 from .timing import PoseHistory, StepTimes, rotation2, step_times
 
@@ -73,27 +74,6 @@ class CommandStatus(str, enum.Enum):
 
 
 @dataclass(frozen=True)
-class TrackedObstacle:
-    """A tracked obstacle as the controller used it (perception), local frame at the
-    command time.
-
-    track_id: stable across steps while the track lives. position_m (2,), velocity_mps
-    (2,): centroid and velocity (m, m/s). radius_m: the cluster's extent (m). moving:
-    whether it is constrained as a moving obstacle (else its points stay static).
-    predicted_positions_m (N+1, 2): predicted centroid at each step's time (row j: now +
-    j T_s); predicted_radius_m (N+1,): extent plus position uncertainty at that time (m).
-    """
-
-    track_id: int
-    position_m: np.ndarray
-    velocity_mps: np.ndarray
-    radius_m: float
-    moving: bool
-    predicted_positions_m: np.ndarray
-    predicted_radius_m: np.ndarray
-
-
-@dataclass(frozen=True)
 class Command:
     """Output of one control step.
 
@@ -125,6 +105,40 @@ class Command:
     latency_s: float = 0.0
     odometry_age_s: float = 0.0
     tracks: tuple = ()
+
+
+@dataclass(frozen=True)
+class _Motion:
+    """The vehicle's motion over one step's measurement times (see BackupController._motion).
+
+    velocity_mps (3,): the velocity at the command time. offset_now_m, offset_cloud_m (3,):
+    the position at the command time and at the cloud's time, relative to the estimate's
+    position (world-aligned). yaw_cloud_rad: the heading when the cloud was taken."""
+
+    velocity_mps: np.ndarray
+    offset_now_m: np.ndarray
+    offset_cloud_m: np.ndarray
+    yaw_cloud_rad: float
+
+    def cloud_to_now(self, points: np.ndarray, yaw_now: float) -> np.ndarray:
+        """Body-frame points at the cloud's time -> body frame at the command time:
+        q' = R(yaw_now)^T (R(yaw_cloud) q + p_cloud - p_now), horizontally."""
+        if points.shape[0] == 0:
+            return points
+        shift = self.offset_cloud_m[:2] - self.offset_now_m[:2]
+        if not shift.any() and self.yaw_cloud_rad == yaw_now:
+            return points
+        return np.ascontiguousarray((points @ rotation2(self.yaw_cloud_rad).T + shift) @ rotation2(yaw_now))
+
+
+def _sensor_pose(value: Any) -> Pose2D | None:
+    """The sensor mount as a Pose2D (None for the body origin)."""
+    if value is None:
+        return None
+    if isinstance(value, Pose2D):
+        return None if value == Pose2D() else value
+    pose = Pose2D.from_array(value, "sensor_pose")
+    return None if pose == Pose2D() else pose
 
 
 def _rot(yaw: float) -> np.ndarray:
@@ -159,6 +173,12 @@ class BackupController:
             )
         self._solver = solver
         self._warned_unstamped = False
+        pc = self.config.perception
+        self._perception = (
+            Perception(pc, self.config.safety.distance_m, self.config.horizon_steps, self.config.model.sample_time_s)
+            if pc.enabled else None
+        )
+        self._default_fov = FieldOfView.full_circle(pc.memory.max_range_m)
         self.reset()
 
     @property
@@ -166,14 +186,17 @@ class BackupController:
         """The solver this controller calls every step."""
         return self._solver
 
-    def reset(self) -> None:
-        """Forget the warm start, the last applied input and the pose history (e.g. after a
-        pause, or when the clock jumped backwards)."""
+    def reset(self, perception: bool = True) -> None:
+        """Forget the warm start, the last applied input, the pose history and (with
+        ``perception``) the tracks and memories (e.g. after a pause, or when the clock
+        jumped backwards)."""
         n = self.config.horizon_steps
         self._warm_world = np.zeros((n, 3))  # previous solution, world-aligned
         self._last_command_world = np.zeros(3)
         self._poses = PoseHistory()
         self._times: StepTimes | None = None
+        if perception and self._perception is not None:
+            self._perception.reset()
 
     @property
     def last_command_mps(self) -> np.ndarray:
@@ -192,12 +215,15 @@ class BackupController:
         stamp_s: float | None = None,
         odometry_stamp_s: float | None = None,
         now_s: float | None = None,
+        field_of_view: FieldOfView | None = None,
+        sensor_pose: Any = None,
     ) -> Command:
         """Run one control step.
 
         velocity_mps: current velocity estimate, world-aligned, (3,), m/s.
         waypoint: Waypoint, or (3,) position / (6,) [position, velocity], world frame.
-        cloud: local points (P, 2) or (P, 3) in metres, or a LaserScan (invalid beams dropped).
+        cloud: points (P, 2) or (P, 3) in metres, or a LaserScan (invalid beams dropped),
+          in the local (body) frame, or in the sensor frame when sensor_pose is given.
         position_m: current position estimate (3,), world frame. If None, the waypoint's
           position is taken as already relative to the vehicle (world-aligned axes).
         yaw_rad: heading of the local (cloud) frame in the world frame.
@@ -206,8 +232,14 @@ class BackupController:
           time of velocity_mps / position_m / yaw_rad (default stamp_s). now_s: the time
           the command will be applied (default the later stamp). With stamps, the state is
           propagated to now_s and the cloud moved into the body frame at now_s
-          (pcmpc.timing); without them the data are taken as current (a one-time warning
-          says so). A clock that runs backwards resets the history.
+          (pcmpc.timing); with stamps and position_m, the perception layer also runs
+          (tracking of moving obstacles, short-term memory, unknown space; see
+          config.perception). Without stamps the data are taken as current (a one-time
+          warning says so). A clock that runs backwards resets the history.
+        field_of_view: the sensor's FieldOfView for a point cloud (default the full circle
+          out to perception.memory.max_range_m); a LaserScan carries its own.
+        sensor_pose: the sensor's pose in the body frame, Pose2D or (3,) [x_m, y_m, yaw_rad]
+          (default: at the body origin, aligned).
         Raises ValueError for malformed input (names the argument); never for a bad solve.
         """
         v_world = vector("velocity_mps", velocity_mps, 3)
@@ -215,27 +247,42 @@ class BackupController:
         if isinstance(yaw_rad, str):
             raise ValueError(f"yaw_rad must be a number, got {yaw_rad!r}")
         yaw = finite_float("yaw_rad", yaw_rad)
-        if isinstance(cloud, LaserScan):
-            points = cloud.to_points()
-        else:
-            points = as_cloud(cloud, "cloud")
+        mount = _sensor_pose(sensor_pose)
+        if field_of_view is not None and not isinstance(field_of_view, FieldOfView):
+            raise ValueError(f"field_of_view must be a pcmpc.perception.FieldOfView, got {type(field_of_view).__name__}")
+        scan = cloud if isinstance(cloud, LaserScan) else None
+        points = cloud.to_points() if scan is not None else as_cloud(cloud, "cloud")
         cloud_size = points.shape[0]
         if points.shape[0] > self.config.cloud.max_points:
             raise ValueError(
                 f"cloud has {points.shape[0]} points, more than cloud.max_points = "
                 f"{self.config.cloud.max_points}; thin it first or raise the limit"
             )
-        rel = wp.position_m if position_m is None else wp.position_m - vector("position_m", position_m, 3)
+        sensor_points = points
+        if mount is not None:
+            points = np.ascontiguousarray(mount.apply(points))
+        pos = None if position_m is None else vector("position_m", position_m, 3)
+        rel = wp.position_m if pos is None else wp.position_m - pos
         if time_budget_s is not None:
             time_budget_s = positive_float("time_budget_s", time_budget_s)
         times = None
+        scene = None
         if stamp_s is None:
             if odometry_stamp_s is not None or now_s is not None:
                 raise ValueError("odometry_stamp_s and now_s need stamp_s (the cloud's measurement time)")
             self._warn_unstamped()
         else:
             times = step_times(stamp_s, odometry_stamp_s, now_s)
-            v_world, rel, points = self._compensate(times, v_world, rel, points, position_m, yaw)
+            motion = self._motion(times, v_world, pos, yaw)
+            v_world, rel = motion.velocity_mps, rel - motion.offset_now_m
+            if pos is not None and self._perception is not None:
+                measurement = Measurement(times.cloud_s, scan if scan is not None else sensor_points,
+                                          fov=None if scan is not None else (field_of_view or self._default_fov),
+                                          sensor_pose=mount or Pose2D())
+                scene = self._perceive(measurement, motion, pos, yaw, times)
+                points = scene.static_m
+            else:
+                points = motion.cloud_to_now(points, yaw)
         R = _rot(yaw)
         to_local = R.T
         v0 = to_local @ v_world
@@ -243,14 +290,24 @@ class BackupController:
         u_prev = to_local @ self._last_command_world
         # Warm start: previous solution shifted by one step, last input repeated.
         warm = np.vstack([self._warm_world[1:], self._warm_world[-1:]]) @ to_local.T
-        problem = Problem.build(self.config, v0, reference, points, previous_input_mps=u_prev)
+        if scene is None:
+            problem = Problem.build(self.config, v0, reference, points, previous_input_mps=u_prev)
+        else:
+            problem = Problem.build(
+                self.config, v0, reference, points, previous_input_mps=u_prev,
+                moving_m=scene.moving_m, moving_distance_m=scene.moving_distance_m,
+                unknown_m=scene.unknown_m, unknown_distance_m=scene.unknown_distance_m,
+                point_spacing_m=scene.point_spacing_m,
+            )
         result = self._solver.solve(problem, warm_start=warm, time_budget_s=time_budget_s)
-        cmd = self._decide(problem, result, R, cloud_size)
+        observed = scene.observed if scene is not None and scene.avoid_unknown else None
+        cmd = self._decide(problem, result, R, cloud_size, observed)
         if times is not None:
-            cmd = dataclasses.replace(cmd, latency_s=times.latency_s, odometry_age_s=times.odometry_age_s)
+            cmd = dataclasses.replace(cmd, latency_s=times.latency_s, odometry_age_s=times.odometry_age_s,
+                                      tracks=() if scene is None else scene.tracks)
         return cmd
 
-    # ---- time ------------------------------------------------------------------------
+    # ---- time and perception -----------------------------------------------------------
     def _warn_unstamped(self) -> None:
         if not self._warned_unstamped:
             self._warned_unstamped = True
@@ -260,38 +317,40 @@ class BackupController:
                 UnstampedWarning, stacklevel=3,
             )
 
-    def _compensate(self, times: StepTimes, v_world, rel, points, position_m, yaw):
-        """State at the command time and the cloud in the body frame at that time.
+    def _motion(self, times: StepTimes, v_world: np.ndarray, pos: np.ndarray | None, yaw: float) -> "_Motion":
+        """The vehicle's motion between the measurement times and the command time.
 
-        Positions are taken relative to the estimate's position at odometry_s. Returns
-        (velocity (3,), waypoint relative to the vehicle at now_s (3,), cloud (P, 2))."""
+        Offsets are relative to the estimate's position at odometry_s: at now_s by the
+        model under the held command (model.propagate); at the cloud's time from the pose
+        history when the cloud is older than the estimate, else by the same propagation."""
         model = self.config.model
-        u_hold = self._last_command_world
         last = self._times
         if last is not None and times.odometry_s < last.odometry_s:
             self.reset()  # the clock ran backwards (a looped bag, a restarted simulation)
-            u_hold = self._last_command_world
         self._times = times
-        p_cmd, v_cmd = propagate(model, np.zeros(3), v_world, u_hold, times.command_s - times.odometry_s)
-        # The body pose (relative to the estimate's position) when the cloud was taken.
+        u_hold = self._last_command_world
+        p_now, v_now = propagate(model, np.zeros(3), v_world, u_hold, times.command_s - times.odometry_s)
         yaw_cloud = yaw
         if times.cloud_s >= times.odometry_s:
             p_cloud, _ = propagate(model, np.zeros(3), v_world, u_hold, times.cloud_s - times.odometry_s)
         else:
             p_cloud = -v_world * (times.odometry_s - times.cloud_s)  # extrapolated back
-        if position_m is not None:
-            pos = np.asarray(position_m, dtype=float)
+        if pos is not None:
             self._poses.add(times.odometry_s, float(pos[0]), float(pos[1]), yaw)
             past = self._poses.at(times.cloud_s) if times.cloud_s < times.odometry_s else None
             if past is not None:
                 p_cloud = np.array([past[0] - pos[0], past[1] - pos[1], 0.0])
                 yaw_cloud = past[2]
-        if points.shape[0] and (times.command_s != times.cloud_s or yaw_cloud != yaw):
-            # q_now = R(yaw)^T (R(yaw_cloud) q + p_cloud - p_cmd), horizontally.
-            Rc, Ru = rotation2(yaw_cloud), rotation2(yaw)
-            points = (points @ Rc.T + (p_cloud[:2] - p_cmd[:2])) @ Ru
-            points = np.ascontiguousarray(points)
-        return v_cmd, rel - p_cmd, points
+        return _Motion(v_now, p_now, p_cloud, yaw_cloud)
+
+    def _perceive(self, measurement: Measurement, motion: "_Motion", pos: np.ndarray, yaw: float,
+                  times: StepTimes):
+        """Run the perception layer on this measurement; the scene at the command time."""
+        pose_cloud = Pose2D(pos[0] + motion.offset_cloud_m[0], pos[1] + motion.offset_cloud_m[1], motion.yaw_cloud_rad)
+        pose_now = Pose2D(pos[0] + motion.offset_now_m[0], pos[1] + motion.offset_now_m[1], yaw)
+        if self._perception.update(measurement, pose_cloud):
+            self.reset(perception=False)  # the perception layer saw the clock jump back
+        return self._perception.scene(pose_now, times.command_s)
 
     # ---- fallback policy -------------------------------------------------------------
     def fallback_inputs(self, velocity_local_mps: np.ndarray) -> np.ndarray:
@@ -318,18 +377,33 @@ class BackupController:
             v = v + alpha * (m.velocity_gain * u[k] - v)
         return u
 
-    def _decide(self, problem: Problem, result: SolveResult, R: np.ndarray, cloud_size: int) -> Command:
+    def _violations(self, problem: Problem, u: np.ndarray, observed) -> np.ndarray:
+        """Per constrained step, the violation (m) of the prediction of u: the OCP's, and,
+        when unknown space is avoided, the unknown-space clearance for every predicted
+        position outside the observed region (a step that jumped across the boundary keeps
+        its distance from the boundary points but is on the wrong side)."""
+        viol = problem.step_violations_m(u)
+        if observed is not None:
+            P, _ = problem.predict(u)
+            outside = ~observed(np.ascontiguousarray(P[FIRST_CONSTRAINED_STEP:, :2]))
+            if outside.any():
+                viol = np.where(outside, np.maximum(viol, problem.unknown_distance_m or
+                                                    self.config.perception.unknown_space.clearance_m), viol)
+        return viol
+
+    def _decide(self, problem: Problem, result: SolveResult, R: np.ndarray, cloud_size: int,
+                observed=None) -> Command:
         tol = self.config.solver.constraint_tolerance_m
         u = result.inputs_mps
         finite = bool(np.all(np.isfinite(u)))
         reason = ""
         if finite and result.status is not SolveStatus.NOT_FINITE:
-            viol = problem.step_violations_m(u)
+            viol = self._violations(problem, u, observed)
             if viol.max(initial=0.0) <= tol:
                 status = CommandStatus.OPTIMAL if result.status is SolveStatus.CONVERGED else CommandStatus.SAFE_SUBOPTIMAL
                 return self._command(problem, result, u, status, R, cloud_size, "", float(viol.max(initial=0.0)))
             brake = self.fallback_inputs(problem.velocity_mps)
-            viol_brake = problem.step_violations_m(brake)
+            viol_brake = self._violations(problem, brake, observed)
             # Total violation over the horizon: moving out of an intrusion lowers the later
             # steps' violations even when the first controllable step cannot be fixed.
             if viol.sum() < viol_brake.sum() - 1e-9:
@@ -342,7 +416,7 @@ class BackupController:
             return self._command(problem, result, brake, CommandStatus.FALLBACK, R, cloud_size, reason, float(viol_brake.max(initial=0.0)))
         brake = self.fallback_inputs(problem.velocity_mps)
         reason = f"solver returned non-finite values ({result.status.value})"
-        viol_brake = problem.step_violations_m(brake)
+        viol_brake = self._violations(problem, brake, observed)
         return self._command(problem, result, brake, CommandStatus.FALLBACK, R, cloud_size, reason, float(viol_brake.max(initial=0.0)))
 
     def _command(self, problem, result, u, status, R, cloud_size, reason, violation) -> Command:

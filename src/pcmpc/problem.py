@@ -428,10 +428,14 @@ class Problem:
         moving_distance_m=None,
         unknown_m=None,
         unknown_distance_m: float = 0.0,
+        point_spacing_m: float = 0.0,
     ) -> "Problem":
         """Build from array-likes: reference of shape (6,) or (3,) (zero velocity), cloud (M, 2);
         optional moving obstacles ((N+1, K, 2) positions with (N+1, K) distances) and
-        unknown-space boundary points ((A, 2) with unknown_distance_m > 0)."""
+        unknown-space boundary points ((A, 2) with unknown_distance_m > 0). point_spacing_m:
+        the spacing of a net that already thinned cloud_m upstream (perception's memory):
+        added to the constraint distance so that d_s still holds against every original
+        point (triangle inequality over both nets)."""
         f64 = lambda x: np.ascontiguousarray(np.asarray(x, dtype=float))  # noqa: E731
         ref = f64(reference).reshape(-1)
         if ref.shape == (3,):
@@ -439,7 +443,7 @@ class Problem:
         v0 = f64(velocity_mps).reshape(3)
         cloud = f64(cloud_m).reshape(-1, 2) if np.size(cloud_m) else np.zeros((0, 2))
         spacing = config.cloud.reduction_spacing_m
-        distance = constraint_distance_m(config)
+        distance = constraint_distance_m(config) + float(point_spacing_m)
         # A tiny relative margin absorbs rounding in |o| and in the bound itself.
         limit = (reach_radii(config, v0) + distance) * (1.0 + 1e-9) + 1e-12
         cloud, ranges = reduce_cloud(cloud, float(limit[-1]), spacing)

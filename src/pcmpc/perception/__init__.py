@@ -9,6 +9,7 @@ Modules (one concern each; numpy, numba and pcmpc's core only):
 * ``clusters``  Euclidean segmentation of a cloud
 * ``tracker``   constant-velocity Kalman tracks of clusters; static / moving; prediction
 * ``config``    PerceptionConfig and its sections (YAML in and out)
+* ``pipeline``  the per-step pipeline the controller runs (Perception -> Scene)
 """
 
 from .clusters import Clusters, segment
@@ -24,6 +25,7 @@ from .config import (
 )
 from .memory import MemoryUpdate, PointMemory
 from .observed import Boundary, ObservedMemory, ObservedRegion, SectorKind
+from .pipeline import Perception, Scene, TrackedObstacle
 from .tracker import Tracker, TrackPrediction, TrackSet, TrackerUpdate, predict
 from .types import FieldOfView, Measurement, Odometry, Pose2D, wrap_angle
 
@@ -38,11 +40,14 @@ __all__ = [
     "ObservedMemory",
     "ObservedRegion",
     "Odometry",
+    "Perception",
     "PerceptionConfig",
     "PointMemory",
     "Pose2D",
+    "Scene",
     "SectorKind",
     "TrackPrediction",
+    "TrackedObstacle",
     "TrackSet",
     "Tracker",
     "TrackerConfig",

@@ -8,31 +8,9 @@ from typing import Any
 
 import numpy as np
 
-from .._checks import finite_float, positive_float, real_array
+from .._checks import choice, finite_float, int_at_least, positive_float, real_array
 
 __all__ = ["real", "finite_float", "positive_float", "int_at_least", "choice", "stamp", "points_2d", "fraction"]
-
-
-def int_at_least(name: str, value: Any, low: int) -> int:
-    """An integer >= low; integral floats (3.0) are accepted, booleans are not."""
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer, float)):
-        raise ValueError(f"{name} must be an integer, got {value!r}")
-    if isinstance(value, float):
-        if not value.is_integer():
-            raise ValueError(f"{name} must be an integer, got {value!r}")
-        value = int(value)
-    if value < low:
-        raise ValueError(f"{name} must be >= {low}, got {value!r}")
-    return int(value)
-
-
-def choice(name: str, value: Any, cls: type[enum.Enum]) -> Any:
-    """``value`` as a member of the string enum ``cls``."""
-    try:
-        return cls(value)
-    except ValueError:
-        allowed = ", ".join(m.value for m in cls)
-        raise ValueError(f"{name} must be one of {allowed}, got {value!r}") from None
 
 
 def fraction(name: str, value: Any) -> float:

@@ -2,8 +2,7 @@
 
 Units are in the field names; every dataclass validates itself in ``__post_init__`` and
 raises ValueError naming the field, the value and what is allowed. The numbers and why
-they were chosen: docs/perception.md. The helpers of pcmpc.config that build dataclasses
-from dicts are private there, so the few lines are repeated here rather than imported.
+they were chosen: docs/perception.md. ``ControllerConfig.perception`` holds one.
 """
 
 from __future__ import annotations
@@ -14,9 +13,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import yaml
 
-from .._checks import read_yaml
+from .._checks import dataclass_from_dict, read_yaml, to_plain
 from ._validate import choice, int_at_least, positive_float
 from .types import FieldOfView
 
@@ -114,7 +114,7 @@ class MemoryConfig:
     """
 
     memory_s: float = 3.0
-    point_spacing_m: float = 0.05
+    point_spacing_m: float = 0.02
     max_range_m: float = 10.0
     region_interval_s: float = 0.5
 
@@ -137,13 +137,23 @@ class UnknownSpaceConfig:
       observed/unknown boundary is within half of it of a boundary point.
     self_radius_m: the vehicle's own disc, known free (m). max_distance_m: boundary points
       farther than this from the vehicle are not returned (no predicted position reaches
-      them within the horizon).
+      them within the horizon). clearance_m: the distance d_u every predicted position
+      keeps from every boundary point (m). By the crossing guarantee (perception.observed),
+      consecutive predicted positions less than 2 (d_u - spacing / 2) apart cannot cross the
+      boundary: with the default spacing 0.1 m, d_u = 0.15 m allows 0.2 m per step, more
+      than T_s |v|_max = 0.1 s * 1.41 m/s. The self disc must not be larger than the
+      clearance (self_radius_m <= clearance_m): the disc moves with the vehicle, and a disc
+      larger than d_u would let every step plan (self_radius_m - d_u) further into unseen
+      space and the vehicle creep backwards into it; with self_radius_m = d_u a vehicle
+      at rest sits exactly at the clearance of its own disc's arc and may move only into
+      observed space.
     """
 
     unknown: UnknownSpace = UnknownSpace.AUTO
     boundary_spacing_m: float = 0.1
-    self_radius_m: float = 0.3
+    self_radius_m: float = 0.15
     max_distance_m: float = 6.0
+    clearance_m: float = 0.15
 
     def __post_init__(self) -> None:
         o = "unknown_space"
@@ -151,6 +161,14 @@ class UnknownSpaceConfig:
         object.__setattr__(self, "boundary_spacing_m", positive_float(f"{o}.boundary_spacing_m", self.boundary_spacing_m))
         object.__setattr__(self, "self_radius_m", positive_float(f"{o}.self_radius_m", self.self_radius_m, allow_zero=True))
         object.__setattr__(self, "max_distance_m", positive_float(f"{o}.max_distance_m", self.max_distance_m))
+        object.__setattr__(self, "clearance_m", positive_float(f"{o}.clearance_m", self.clearance_m))
+        if self.clearance_m <= 0.5 * self.boundary_spacing_m:
+            raise ValueError(f"{o}.clearance_m ({self.clearance_m}) must exceed half of {o}.boundary_spacing_m "
+                             f"({self.boundary_spacing_m}): points that far apart leave gaps to cross")
+        if self.self_radius_m > self.clearance_m:
+            raise ValueError(f"{o}.self_radius_m ({self.self_radius_m}) must be <= {o}.clearance_m "
+                             f"({self.clearance_m}): a self disc larger than the clearance lets the vehicle "
+                             f"creep into unseen space")
 
 
 _SECTIONS = {
@@ -165,11 +183,15 @@ _SECTIONS = {
 class PerceptionConfig:
     """Everything the perception layer needs.
 
+    enabled: run tracking, memory and the unknown-space policy on stamped steps (the
+    controller needs stamp_s and position_m for them); False keeps only latency
+    compensation.
     time_jump_tolerance_s: a stamp earlier than the last one by more than this is a time
     jump backwards (a looped bag, a restarted simulation): memory and tracks are reset.
     Smaller reorderings are treated as simultaneous.
     """
 
+    enabled: bool = True
     clusters: ClusterConfig = field(default_factory=ClusterConfig)
     tracker: TrackerConfig = field(default_factory=TrackerConfig)
     memory: MemoryConfig = field(default_factory=MemoryConfig)
@@ -183,6 +205,9 @@ class PerceptionConfig:
                 object.__setattr__(self, name, _from_dict(cls, value, f"perception.{name}"))
             elif not isinstance(value, cls):
                 raise ValueError(f"perception.{name} must be a {cls.__name__} or a mapping, got {value!r}")
+        if not isinstance(self.enabled, (bool, np.bool_)):
+            raise ValueError(f"perception.enabled must be true or false, got {self.enabled!r}")
+        object.__setattr__(self, "enabled", bool(self.enabled))
         object.__setattr__(self, "time_jump_tolerance_s",
                            positive_float("perception.time_jump_tolerance_s", self.time_jump_tolerance_s,
                                           allow_zero=True))
@@ -201,22 +226,8 @@ class PerceptionConfig:
         return _from_dict(cls, {} if data is None else data, "perception")
 
 
-def _to_plain(obj: Any) -> Any:
-    if dataclasses.is_dataclass(obj):
-        return {f.name: _to_plain(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
-    if isinstance(obj, enum.Enum):
-        return obj.value
-    return obj
-
-
-def _from_dict(cls: type, data: Any, where: str) -> Any:
-    if not isinstance(data, dict):
-        raise ValueError(f"{where} must be a mapping, got {data!r}")
-    names = {f.name for f in dataclasses.fields(cls)}
-    unknown = sorted(set(data) - names)
-    if unknown:
-        raise ValueError(f"{where}: unknown key(s) {unknown}; allowed: {sorted(names)}")
-    return cls(**data)
+_to_plain = to_plain
+_from_dict = dataclass_from_dict
 
 
 def load_perception_config(path: str | Path) -> PerceptionConfig:

@@ -338,6 +338,10 @@ def run_closed_loop(
         -latency if cfg.scan_phase_s is None else cfg.scan_phase_s,
     )
     sensors = SensorPipeline(world, lidar, schedule)
+    lc = lidar.config
+    mount = (lc.mount_x_m, lc.mount_y_m, lc.mount_yaw_rad) if (lc.mount_x_m or lc.mount_y_m or lc.mount_yaw_rad) else None
+    if mount is not None and stamped and "sensor_pose" not in inspect.signature(controller.step).parameters:
+        mount = None
     coverage = CoverageMemory(cfg.coverage_memory_s)
     body_r = cfg.body_radius_m
     rows: dict[str, list] = {k: [] for k in (
@@ -356,9 +360,13 @@ def run_closed_loop(
         scan = used.scan
         wp = waypoints(t, p_est)
         kwargs: dict[str, Any] = {"position_m": p_est, "yaw_rad": yaw_est}
+        cloud_in = used.controller_input
         if stamped:
             kwargs.update(stamp_s=used.time_s, odometry_stamp_s=t, now_s=t)
-        cmd = controller.step(v_est, wp, used.controller_input, **kwargs)
+            if mount is not None:
+                # The sensor-frame scan with its mount: the controller keeps the field of view.
+                cloud_in, kwargs["sensor_pose"] = used.scan, mount
+        cmd = controller.step(v_est, wp, cloud_in, **kwargs)
         R2 = _rot2(yaw_est)
         pred_world = cmd.predicted_positions_m.copy()
         pred_world[:, :2] = pred_world[:, :2] @ R2.T + p_est[:2]
