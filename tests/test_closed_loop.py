@@ -54,11 +54,17 @@ def test_paper_scenarios_meet_targets(name, plant):
         assert np.linalg.norm(log.velocity_mps[-1]) < 0.05
 
 
-def test_scenario_A_matches_stored_reference_run():
-    _, log, _ = _run("A", KinematicPlant(model=DETERMINISTIC.model))
+@pytest.mark.parametrize("perception", [False, True], ids=["core", "perception"])
+def test_scenario_A_matches_stored_reference_run(perception):
+    # Two references: the core controller alone (perception off: the paper's method,
+    # unchanged since the reference was stored) and with the perception layer (tracks,
+    # memory; the default for stamped steps). PCMPC_REGENERATE=1 rewrites them.
+    config = DETERMINISTIC.replace(perception={"enabled": perception})
+    path = REFERENCE if not perception else REFERENCE.with_name(REFERENCE.stem + "_perception.npz")
+    _, log, _ = _run("A", KinematicPlant(model=DETERMINISTIC.model), config)
     if os.environ.get("PCMPC_REGENERATE"):
-        log.save_npz(REFERENCE)
-    ref = np.load(REFERENCE)
+        log.save_npz(path)
+    ref = np.load(path)
     assert str(ref["termination"]) == log.termination.value
     assert log.steps == ref["time_s"].shape[0]
     # Same code, same inputs: identical up to floating-point differences between builds

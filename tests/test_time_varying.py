@@ -111,7 +111,7 @@ def test_newton_direction_with_movers_matches_dense_newton():
         prob = _problem(rng, k=2, aux=True, cloud=False)
         u = (np.tile([1.2, 0.0, 0.0], (N, 1)) + 0.2 * rng.standard_normal((N, 3))).reshape(-1)
         nw = NewtonWork.create(N)
-        lists = NeighbourLists.create(N, 1)
+        lists = NeighbourLists.create(N, 1, prob.unknown_m.shape[0])
         pen = Penalty(c, NO_MULTIPLIERS, False, 1.0, 0.0)
         active = position_hessians_kernel(u, prob.kernel_data(), pen, lists, Rollout.create(N), nw.H2)
         if active == 0:

@@ -42,8 +42,12 @@ class LaserScan:
         object.__setattr__(self, "ranges_m", ranges)
         for name in ("angle_min_rad", "angle_increment_rad", "range_min_m"):
             object.__setattr__(self, name, finite_float(f"scan.{name}", getattr(self, name)))
-        if self.angle_increment_rad <= 0.0:
-            raise ValueError(f"scan.angle_increment_rad must be > 0, got {self.angle_increment_rad!r}")
+        if not 0.0 < self.angle_increment_rad <= 2.0 * math.pi:
+            raise ValueError(f"scan.angle_increment_rad must be in (0, 2 pi], got {self.angle_increment_rad!r}")
+        if abs(self.angle_min_rad) > 2.0 * math.pi:
+            # Beam angles are computed as angle_min + i * increment; a start beyond a turn is
+            # a units error (degrees?) and would lose precision or overflow.
+            raise ValueError(f"scan.angle_min_rad must be in [-2 pi, 2 pi], got {self.angle_min_rad!r}")
         try:
             rmax = float(self.range_max_m)
         except (TypeError, ValueError):

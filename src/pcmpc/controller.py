@@ -131,6 +131,17 @@ class _Motion:
         return np.ascontiguousarray((points @ rotation2(self.yaw_cloud_rad).T + shift) @ rotation2(yaw_now))
 
 
+def _ranks_better(ours: list[float], theirs: list[float], eps: float = 1e-9) -> bool:
+    """Lexicographic comparison of violation sums in rank order: True when ``ours`` is
+    smaller at the first rank where the two differ (by more than eps)."""
+    for a, b in zip(ours, theirs):
+        if a < b - eps:
+            return True
+        if a > b + eps:
+            return False
+    return False
+
+
 def _sensor_pose(value: Any) -> Pose2D | None:
     """The sensor mount as a Pose2D (None for the body origin)."""
     if value is None:
@@ -377,47 +388,62 @@ class BackupController:
             v = v + alpha * (m.velocity_gain * u[k] - v)
         return u
 
-    def _violations(self, problem: Problem, u: np.ndarray, observed) -> np.ndarray:
-        """Per constrained step, the violation (m) of the prediction of u: the OCP's, and,
-        when unknown space is avoided, the unknown-space clearance for every predicted
-        position outside the observed region (a step that jumped across the boundary keeps
-        its distance from the boundary points but is on the wrong side)."""
-        viol = problem.step_violations_m(u)
+    def _violations(self, problem: Problem, u: np.ndarray, observed) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Per constrained step, (unseen, static, predicted) violations (m) of the prediction
+        of u, in the order they rank (see _decide): unseen = against the unknown-space
+        boundary points, and the clearance for every predicted position outside the
+        observed region (a step that jumped across the boundary keeps its distance from the
+        boundary points but is on the wrong side); static = against the cloud; predicted =
+        against the moving obstacles' predicted positions."""
+        static, unseen, predicted = problem.step_violations_split_m(u)
         if observed is not None:
             P, _ = problem.predict(u)
             outside = ~observed(np.ascontiguousarray(P[FIRST_CONSTRAINED_STEP:, :2]))
             if outside.any():
-                viol = np.where(outside, np.maximum(viol, problem.unknown_distance_m or
-                                                    self.config.perception.unknown_space.clearance_m), viol)
-        return viol
+                clearance = problem.unknown_distance_m or self.config.perception.unknown_space.clearance_m
+                unseen = np.where(outside, np.maximum(unseen, clearance), unseen)
+        return unseen, static, predicted
 
     def _decide(self, problem: Problem, result: SolveResult, R: np.ndarray, cloud_size: int,
                 observed=None) -> Command:
+        """The command from the solution (see docs/design.md, "Fallback policy").
+
+        A solution whose prediction keeps every constraint is sent. Otherwise it is
+        compared with braking on the violations beyond the tolerance, summed over the
+        horizon, in rank order: unseen space first (no motion into space no sensor has
+        seen, whatever it would gain), then the observed obstacles, then the moving
+        obstacles' predicted positions (a prediction never justifies coming closer to what
+        is there now). The solution is sent as RECOVERY only if it is better in that order,
+        else the brake (FALLBACK)."""
         tol = self.config.solver.constraint_tolerance_m
         u = result.inputs_mps
-        finite = bool(np.all(np.isfinite(u)))
-        reason = ""
-        if finite and result.status is not SolveStatus.NOT_FINITE:
+        brake = None
+        if bool(np.all(np.isfinite(u))) and result.status is not SolveStatus.NOT_FINITE:
             viol = self._violations(problem, u, observed)
-            if viol.max(initial=0.0) <= tol:
+            worst = float(max(v.max(initial=0.0) for v in viol))
+            if worst <= tol:
                 status = CommandStatus.OPTIMAL if result.status is SolveStatus.CONVERGED else CommandStatus.SAFE_SUBOPTIMAL
-                return self._command(problem, result, u, status, R, cloud_size, "", float(viol.max(initial=0.0)))
+                return self._command(problem, result, u, status, R, cloud_size, "", worst)
             brake = self.fallback_inputs(problem.velocity_mps)
-            viol_brake = self._violations(problem, brake, observed)
-            # Total violation over the horizon: moving out of an intrusion lowers the later
+            vb = self._violations(problem, brake, observed)
+            # Total excess over the horizon: moving out of an intrusion lowers the later
             # steps' violations even when the first controllable step cannot be fixed.
-            if viol.sum() < viol_brake.sum() - 1e-9:
-                reason = (
-                    f"inside the safety distance: best solution violates d by {viol.max():.3f} m, "
-                    f"braking by {viol_brake.max():.3f} m ({result.status.value})"
-                )
-                return self._command(problem, result, u, CommandStatus.RECOVERY, R, cloud_size, reason, float(viol.max()))
-            reason = f"solution unsafe by {viol.max():.3f} m ({result.status.value}); braking is no worse"
-            return self._command(problem, result, brake, CommandStatus.FALLBACK, R, cloud_size, reason, float(viol_brake.max(initial=0.0)))
-        brake = self.fallback_inputs(problem.velocity_mps)
-        reason = f"solver returned non-finite values ({result.status.value})"
-        viol_brake = self._violations(problem, brake, observed)
-        return self._command(problem, result, brake, CommandStatus.FALLBACK, R, cloud_size, reason, float(viol_brake.max(initial=0.0)))
+            ours = [float(np.maximum(v - tol, 0.0).sum()) for v in viol]
+            theirs = [float(np.maximum(v - tol, 0.0).sum()) for v in vb]
+            if _ranks_better(ours, theirs):
+                what = ("unseen space", "the safety distance", "a moving obstacle's predicted zone")
+                k = next(i for i in range(3) if abs(ours[i] - theirs[i]) > 1e-9)
+                reason = (f"inside {what[k]}: best solution violates by {viol[k].max():.3f} m, "
+                          f"braking by {vb[k].max():.3f} m ({result.status.value})")
+                return self._command(problem, result, u, CommandStatus.RECOVERY, R, cloud_size, reason, worst)
+            reason = f"solution unsafe by {worst:.3f} m ({result.status.value}); braking is no worse"
+        else:
+            reason = f"solver returned non-finite values ({result.status.value})"
+        if brake is None:
+            brake = self.fallback_inputs(problem.velocity_mps)
+            vb = self._violations(problem, brake, observed)
+        return self._command(problem, result, brake, CommandStatus.FALLBACK, R, cloud_size, reason,
+                             float(max(v.max(initial=0.0) for v in vb)))
 
     def _command(self, problem, result, u, status, R, cloud_size, reason, violation) -> Command:
         P, V = problem.predict(u)

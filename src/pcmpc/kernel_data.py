@@ -106,17 +106,27 @@ NO_MULTIPLIERS = np.zeros((1, 1))
 
 class NeighbourLists(NamedTuple):
     """idx (N+1, capacity) int32: per step, indices into the cloud; meta (N+1, 3):
-    [anchor x, anchor y, count] (count < 0: invalid, rebuilt at the next use)."""
+    [anchor x, anchor y, count] (count < 0: invalid, rebuilt at the next use). aux_idx,
+    aux_meta: the same for the auxiliary points (OcpData.aux)."""
 
     idx: np.ndarray
     meta: np.ndarray
+    aux_idx: np.ndarray
+    aux_meta: np.ndarray
 
     @classmethod
-    def create(cls, horizon_steps: int, capacity: int) -> "NeighbourLists":
-        """Fresh, invalid lists for up to ``capacity`` points per step."""
+    def create(cls, horizon_steps: int, capacity: int, aux_capacity: int = 1) -> "NeighbourLists":
+        """Fresh, invalid lists for up to ``capacity`` cloud and ``aux_capacity`` auxiliary
+        points per step."""
         meta = np.zeros((horizon_steps + 1, 3))
         meta[:, 2] = -1.0
-        return cls(np.zeros((horizon_steps + 1, max(1, capacity)), dtype=np.int32), meta)
+        return cls(np.zeros((horizon_steps + 1, max(1, capacity)), dtype=np.int32), meta,
+                   np.zeros((horizon_steps + 1, max(1, aux_capacity)), dtype=np.int32), meta.copy())
+
+    def invalidate(self) -> None:
+        """Mark every list invalid (Python side; the kernels do the same in place)."""
+        self.meta[:, 2] = -1.0
+        self.aux_meta[:, 2] = -1.0
 
 
 class Rollout(NamedTuple):

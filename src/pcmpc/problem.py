@@ -34,6 +34,7 @@ h = max(0, d_s^2 - |p - o|^2). It is C^1 with a piecewise-smooth gradient.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numba as nb
@@ -53,8 +54,9 @@ __all__ = [
     "step_min_r2_kernel",
     "alm_update_kernel",
     "extra_violations_kernel",
-    "extra_count",
-    "extra_point",
+    "penalty_pair",
+    "hessian_pair",
+    "aux_list_radius2",
     "FIRST_CONSTRAINED_STEP",
 ]
 
@@ -90,10 +92,11 @@ def neighbour_list_at(j, px, py, cloud, counts, nb_idx, nb_meta, r_list2, margin
     my = py - nb_meta[j, 1]
     if cnt < 0 or mx * mx + my * my > margin2:
         cnt = 0
+        cap = nb_idx.shape[1]  # callers size the lists to the cloud; never write past them
         for i in range(counts[j]):
             dx = px - cloud[i, 0]
             dy = py - cloud[i, 1]
-            if dx * dx + dy * dy <= r_list2:
+            if dx * dx + dy * dy <= r_list2 and cnt < cap:
                 nb_idx[j, cnt] = i
                 cnt += 1
         nb_meta[j, 0] = px
@@ -201,24 +204,34 @@ def cost_grad_kernel(u, ocp, pen, lists, grad, ro, with_safety):  # pragma: no c
             LP[j, 0] += gx
             LP[j, 1] += gy
         # Moving obstacles (each at its predicted position for step j, with its own
-        # distance) and auxiliary points (unknown-space boundary): pure penalty.
-        has_extra = ocp.movers.shape[1] > 0 or ocp.aux.shape[0] > 0
+        # distance) and auxiliary points (unknown-space boundary, through their own
+        # neighbour lists): pure penalty.
+        movers = ocp.movers
+        mdist = ocp.mover_distance_m
+        aux = ocp.aux
+        aux_counts = ocp.aux_counts
+        aidx = lists.aux_idx
+        ameta = lists.aux_meta
+        da = ocp.aux_distance_m
+        ra2 = aux_list_radius2(da, margin2)
+        has_extra = movers.shape[1] > 0 or aux.shape[0] > 0
         for j in range(FIRST_CONSTRAINED_STEP, n + 1 if has_extra else 0):
             px = P[j, 0]
             py = P[j, 1]
             gx = 0.0
             gy = 0.0
-            for m in range(extra_count(ocp, j)):
-                ox, oy, dk = extra_point(ocp, j, m)
-                dx = px - ox
-                dy = py - oy
-                r2 = dx * dx + dy * dy
-                if r2 < dk * dk:
-                    gk = 0.5 / dk
-                    w = c * gk * (dk * dk - r2)
-                    pen_term += w * w * inv2c
-                    gx -= 2.0 * gk * w * dx
-                    gy -= 2.0 * gk * w * dy
+            for k in range(movers.shape[1]):
+                pt, ax_, ay_ = penalty_pair(px - movers[j, k, 0], py - movers[j, k, 1], mdist[j, k], c)
+                pen_term += pt
+                gx += ax_
+                gy += ay_
+            cnt = neighbour_list_at(j, px, py, aux, aux_counts, aidx, ameta, ra2, margin2)
+            for q in range(cnt):
+                i = aidx[j, q]
+                pt, ax_, ay_ = penalty_pair(px - aux[i, 0], py - aux[i, 1], da, c)
+                pen_term += pt
+                gx += ax_
+                gy += ay_
             LP[j, 0] += gx
             LP[j, 1] += gy
     # Adjoint sweep: lambda_k = dl/dx_k + A^T lambda_{k+1}; dJ/du_k = B^T lambda_{k+1}.
@@ -299,16 +312,30 @@ def alm_update_kernel(P, ocp, c, y):  # pragma: no cover
 @nb.njit(cache=True, nogil=True)
 def extra_violations_kernel(P, ocp, first_step, out):  # pragma: no cover
     """out[j - first_step] = the largest violation max(0, D - |p_j - o|) over the moving
-    obstacles (D = their distance at step j) and the auxiliary points (D = aux distance),
-    for the rows j >= first_step of P (N+1, 3). Returns the maximum over steps (m)."""
+    obstacles (D = their distance at step j) and the auxiliary points (D = aux distance)
+    within reach of step j, for the rows j >= first_step of P (N+1, 3). Returns the
+    maximum over steps (m)."""
+    movers = ocp.movers
+    mdist = ocp.mover_distance_m
+    aux = ocp.aux
+    da2 = ocp.aux_distance_m * ocp.aux_distance_m
     overall = 0.0
     for j in range(first_step, P.shape[0]):
         worst = 0.0
-        for m in range(extra_count(ocp, j)):
-            ox, oy, dk = extra_point(ocp, j, m)
-            v = dk - np.sqrt((P[j, 0] - ox) ** 2 + (P[j, 1] - oy) ** 2)
-            if v > worst:
-                worst = v
+        px = P[j, 0]
+        py = P[j, 1]
+        for k in range(movers.shape[1]):
+            r2 = (px - movers[j, k, 0]) ** 2 + (py - movers[j, k, 1]) ** 2
+            dk = mdist[j, k]
+            if r2 < dk * dk and dk - np.sqrt(r2) > worst:
+                worst = dk - np.sqrt(r2)
+        best = np.inf
+        for i in range(ocp.aux_counts[j]):
+            r2 = (px - aux[i, 0]) ** 2 + (py - aux[i, 1]) ** 2
+            if r2 < best:
+                best = r2
+        if best < da2 and ocp.aux_distance_m - np.sqrt(best) > worst:
+            worst = ocp.aux_distance_m - np.sqrt(best)
         out[j - first_step] = worst
         if worst > overall:
             overall = worst
@@ -316,20 +343,35 @@ def extra_violations_kernel(P, ocp, first_step, out):  # pragma: no cover
 
 
 @nb.njit(cache=True, nogil=True, inline="always")
-def extra_count(ocp, j):  # pragma: no cover - compiled
-    """How many time-varying and auxiliary points step j is checked against: every moving
-    obstacle, and the auxiliary points within reach of step j."""
-    return ocp.movers.shape[1] + ocp.aux_counts[j]
+def penalty_pair(dx, dy, dist, c):  # pragma: no cover - compiled
+    """One pair's penalty (1 / 2c) max(0, c g)^2 with g = (D^2 - r^2) / (2 D), and its
+    gradient w.r.t. p, for the offset (dx, dy) = p - o and distance D. Returns (term, gx, gy)."""
+    r2 = dx * dx + dy * dy
+    if r2 >= dist * dist:
+        return 0.0, 0.0, 0.0
+    gk = 0.5 / dist
+    w = c * gk * (dist * dist - r2)
+    return w * w * (0.5 / c), -2.0 * gk * w * dx, -2.0 * gk * w * dy
 
 
 @nb.njit(cache=True, nogil=True, inline="always")
-def extra_point(ocp, j, m):  # pragma: no cover - compiled
-    """(x, y, distance) of step j's m-th extra point: movers first, then auxiliary points."""
-    k = ocp.movers.shape[1]
-    if m < k:
-        return ocp.movers[j, m, 0], ocp.movers[j, m, 1], ocp.mover_distance_m[j, m]
-    i = m - k
-    return ocp.aux[i, 0], ocp.aux[i, 1], ocp.aux_distance_m
+def hessian_pair(dx, dy, dist, c):  # pragma: no cover - compiled
+    """One pair's position Hessian: (active, hxx, hxy, hyy, curvature) with the Gauss-Newton
+    part c (2 gs)^2 (p - o)(p - o)^T and the curvature -2 gs w (times I), gs = 1 / (2 D)."""
+    r2 = dx * dx + dy * dy
+    if r2 >= dist * dist:
+        return 0, 0.0, 0.0, 0.0, 0.0
+    gk = 0.5 / dist
+    w = c * gk * (dist * dist - r2)
+    kk = c * 4.0 * gk * gk
+    return 1, kk * dx * dx, kk * dx * dy, kk * dy * dy, -2.0 * gk * w
+
+
+@nb.njit(cache=True, nogil=True, inline="always")
+def aux_list_radius2(dist, margin2):  # pragma: no cover - compiled
+    """Squared radius of the auxiliary points' neighbour lists: their distance plus the margin."""
+    r = dist * (1.0 + 1e-12) + np.sqrt(margin2)
+    return r * r
 
 
 def constraint_distance_m(config: ControllerConfig) -> float:
@@ -532,7 +574,7 @@ class Problem:
         gs = 0.5 / self.distance_m
         r_active2 = d2 + (float(y.max()) / (penalty * gs) if use_y and y.size else 0.0)
         pen = Penalty(float(penalty), y, use_y, r_active2 * (1 + 1e-12) + 1e-12, 0.0)
-        lists = NeighbourLists.create(n, self.cloud_m.shape[0])
+        lists = NeighbourLists.create(n, self.cloud_m.shape[0], self.unknown_m.shape[0])
         f, pen_term, _ = cost_grad_kernel(u, self.kernel_data(), pen, lists, grad, Rollout.create(n), True)
         return f, pen_term, grad.reshape(n, 3)
 
@@ -586,13 +628,31 @@ class Problem:
             extra_violations_kernel(P, self.kernel_data(), FIRST_CONSTRAINED_STEP, out)
         return out
 
+    def step_violations_split_m(self, u: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Per constrained step j = 2..N, (static, unseen, predicted) violations, each
+        (N - 1,), m: static = against the cloud points at d; unseen = against the
+        unknown-space boundary points at their clearance; predicted = against the moving
+        obstacles' predicted positions."""
+        P, _ = self.predict(u)
+        j0 = FIRST_CONSTRAINED_STEP
+        r2 = np.empty(self.horizon_steps + 1 - j0)
+        step_min_r2_kernel(P, self.cloud_m, self.step_counts, j0, r2)
+        static = np.maximum(0.0, self.distance_m - np.sqrt(r2))
+        unseen = np.zeros_like(static)
+        if self.unknown_m.shape[0]:
+            aux_only = dataclasses.replace(self, moving_m=self.moving_m[:, :0], moving_distance_m=self.moving_distance_m[:, :0])
+            unseen = aux_only._extra_violations(P)
+        predicted = np.zeros_like(static)
+        if self.moving_m.shape[1]:
+            gap = np.hypot(P[j0:, None, 0] - self.moving_m[j0:, :, 0], P[j0:, None, 1] - self.moving_m[j0:, :, 1])
+            predicted = np.maximum(0.0, (self.moving_distance_m[j0:] - gap).max(axis=1))
+        return static, unseen, predicted
+
     def step_violations_m(self, u: np.ndarray) -> np.ndarray:
         """Per constrained step j = 2..N, the largest violation max(0, d - distance to the
         nearest point), also of the moving-obstacle and unknown-space distances, (N - 1,), m."""
-        P, _ = self.predict(u)
-        r2 = np.empty(self.horizon_steps + 1 - FIRST_CONSTRAINED_STEP)
-        step_min_r2_kernel(P, self.cloud_m, self.step_counts, FIRST_CONSTRAINED_STEP, r2)
-        return np.maximum(np.maximum(0.0, self.distance_m - np.sqrt(r2)), self._extra_violations(P))
+        static, unseen, predicted = self.step_violations_split_m(u)
+        return np.maximum(np.maximum(static, unseen), predicted)
 
     def initial_step_violation_m(self) -> float:
         """Violation of the constraint distance at p_1 = T_s v_0, which no input can change (m)."""

@@ -114,7 +114,7 @@ class MemoryConfig:
     """
 
     memory_s: float = 3.0
-    point_spacing_m: float = 0.02
+    point_spacing_m: float = 0.01
     max_range_m: float = 10.0
     region_interval_s: float = 0.5
 

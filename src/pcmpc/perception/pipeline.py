@@ -3,16 +3,30 @@ body pose it was taken from in, what the OCP constrains at the command time out.
 
 Per measurement (``update``):
   1. the returns in the body frame are segmented into clusters (``clusters``);
-  2. the clusters are tracked in the odometry frame (``tracker``); the points of clusters
-     whose track is confirmed *moving* are taken out of the static cloud;
-  3. the other points go into the short-term memory (``memory``, odometry frame);
+  2. the clusters are tracked in the odometry frame (``tracker``); clusters whose track
+     is confirmed *moving* are also constrained at their predicted positions. A cluster
+     that is partly hidden this scan (a nearer return beside its end, or the edge of a
+     partial field of view) has a centroid that slides as the view changes: it is
+     treated as static structure for that scan (velocity held at zero);
+  3. the points of the other clusters go into the short-term memory (``memory``,
+     odometry frame): a walker's path is not smeared into it;
   4. the observed region of the measurement goes into the region memory (``observed``)
      when unknown space is to be avoided.
 
 Per command (``scene``), in the body frame at the command time:
-  * static points: the remembered points (the current measurement's included), already
-    thinned by the memory's spacing net (``Scene.point_spacing_m``: the OCP adds it to
-    its distance so that d_s holds against every original point);
+  * static points: the current measurement's returns at full resolution — moving
+    clusters included: a static object whose track is wrongly flagged moving (the end of
+    a wall seen through an opening: its centroid slides as the view changes) stays
+    constrained where it is, and a walker is avoided where it is now as well as where it
+    is predicted to be — plus the remembered points the current scan does not see again: out of
+    its field of view, behind its returns (occluded), or on NaN beams. A remembered point
+    in front of a current return (within the current free space) is gone, and one on the
+    surface the scan sees now is replaced by the scan's own returns: what the sensor sees
+    now supersedes memory (no ghosts of people who walked away, and the current, not an
+    averaged, view of the obstacles ahead). Remembered points are thinned by the memory's
+    spacing net, so the OCP adds that spacing to its distance
+    (``Scene.point_spacing_m``, always, so that the distance does not change with the
+    memory's contents) and d_s holds against every original point;
   * moving obstacles: each moving track's predicted centroid at every horizon step's
     time, with distance d_s + its extent + its position uncertainty at that time;
   * unknown space: boundary points of the union of the regions observed within memory_s
@@ -28,6 +42,7 @@ import math
 from dataclasses import dataclass
 from typing import Callable
 
+import numba as nb
 import numpy as np
 
 from .clusters import segment_trusted
@@ -37,7 +52,74 @@ from .observed import ObservedMemory, ObservedRegion
 from .tracker import Tracker
 from .types import Measurement, Pose2D
 
-__all__ = ["Perception", "Scene", "TrackedObstacle"]
+__all__ = ["Perception", "Scene", "TrackedObstacle", "SEEN_AGAIN_TOLERANCE_M"]
+
+#: a remembered point counts as seen again when its beam's return is at most this (plus the
+#: memory spacing) nearer than the point: it then lies on the surface the scan sees now, or
+#: in front of it (free now) (m)
+SEEN_AGAIN_TOLERANCE_M = 0.05
+
+
+@nb.njit(cache=True, nogil=True)
+def _partly_hidden(labels, beams, ranges, range_min, range_max, gap, full_circle, out):  # pragma: no cover
+    """out[c] = cluster c is partly hidden in this scan, so its centroid is not the object's:
+    a beam next to its first or last beam returns something nearer (an occluder; more than
+    ``gap`` nearer than the cluster's end), or the cluster touches the edge of a partial
+    field of view. labels (P,): cluster of each return; beams (P,): its beam index."""
+    nb_beams = ranges.shape[0]
+    n_clusters = out.shape[0]
+    first = np.full(n_clusters, nb_beams, dtype=np.int64)
+    last = np.full(n_clusters, -1, dtype=np.int64)
+    for i in range(labels.shape[0]):
+        c = labels[i]
+        b = beams[i]
+        if b < first[c]:
+            first[c] = b
+        if b > last[c]:
+            last[c] = b
+    for c in range(n_clusters):
+        if last[c] < 0:
+            continue
+        if full_circle and first[c] == 0 and last[c] == nb_beams - 1:
+            continue  # wraps across the scan's seam: its ends are not first and last
+        for end, nxt in ((first[c], first[c] - 1), (last[c], last[c] + 1)):
+            if nxt < 0 or nxt >= nb_beams:
+                if not full_circle:
+                    out[c] = True  # cut by the field of view
+                    break
+                nxt = nxt % nb_beams
+            rn = ranges[nxt]
+            if np.isfinite(rn) and range_min <= rn <= range_max and rn < ranges[end] - gap:
+                out[c] = True
+                break
+
+
+@nb.njit(cache=True, nogil=True)
+def _not_seen_again(q, angle_min, inc, ranges, range_min, range_max, tol, keep):  # pragma: no cover
+    """keep[i] = the scan (sensor frame, beams angle_min + b inc) does not see point q[i]
+    again: its bearing is outside the beams, its beam is NaN (no information), or it lies
+    more than tol behind its beam's return (occluded). A beam with no return (+inf, or
+    beyond range_max) sees out to range_max; one below range_min sees nothing behind it."""
+    nb_beams = ranges.shape[0]
+    two_pi = 2.0 * np.pi
+    for i in range(q.shape[0]):
+        r = np.sqrt(q[i, 0] * q[i, 0] + q[i, 1] * q[i, 1])
+        a = np.arctan2(q[i, 1], q[i, 0]) - angle_min
+        a = a - two_pi * np.floor(a / two_pi)
+        b = int(np.floor(a / inc + 0.5))
+        if b == int(np.floor(two_pi / inc + 0.5)) and nb_beams * inc >= two_pi - 1e-9:
+            b = 0  # wraps around a full circle
+        if b < 0 or b >= nb_beams:
+            keep[i] = True
+            continue
+        rb = ranges[b]
+        if np.isnan(rb):
+            keep[i] = True
+        elif rb < range_min:
+            keep[i] = r > range_min + tol
+        else:
+            seen_to = range_max if (np.isinf(rb) or rb > range_max) else rb
+            keep[i] = r > seen_to + tol
 
 
 @dataclass(frozen=True)
@@ -64,7 +146,8 @@ class TrackedObstacle:
 class Scene:
     """What the OCP constrains, body frame at the command time.
 
-    static_m (P, 2) m: obstacle points (current and remembered, moving clusters out).
+    static_m (P, 2) m: obstacle points (every current return, and the remembered points of
+    non-moving clusters the current scan does not see again).
     point_spacing_m: spacing of the net that thinned them (every original static point is
     within it of a kept one). moving_m (N+1, K, 2), moving_distance_m (N+1, K): moving
     obstacles per horizon step (Problem.build's arguments). unknown_m (A, 2) and
@@ -104,6 +187,7 @@ class Perception:
         self._regions = ObservedMemory(config.memory, config.unknown_space, time_jump_tolerance_s=tol)
         self._avoid = False
         self._last_stamp = -math.inf
+        self._current = None
 
     def reset(self) -> None:
         """Forget tracks, points and regions (a pause, a time jump backwards)."""
@@ -112,6 +196,7 @@ class Perception:
         self._regions.reset()
         self._avoid = False
         self._last_stamp = -math.inf
+        self._current = None
 
     @property
     def avoid_unknown(self) -> bool:
@@ -128,20 +213,55 @@ class Perception:
             self.reset()
         self._last_stamp = max(t, self._last_stamp)
         pts = np.ascontiguousarray(measurement.points_body())
-        clusters = segment_trusted(pts, self.config.clusters.cluster_gap_m)
-        upd = self._tracker.update(clusters, pose, t)
+        gap = self.config.clusters.cluster_gap_m
+        clusters = segment_trusted(pts, gap)
+        unreliable = None
+        if measurement.is_scan and len(clusters):
+            scan = measurement.data
+            beams = np.flatnonzero(scan.valid_mask()).astype(np.int64)
+            unreliable = np.zeros(len(clusters), dtype=np.bool_)
+            _partly_hidden(clusters.labels, beams, scan.ranges_m, scan.range_min_m, scan.range_max_m, gap,
+                           measurement.fov.is_full_circle, unreliable)
+        upd = self._tracker.update(clusters, pose, t, unreliable)
         moving_pts = upd.cluster_moving[clusters.labels] if pts.shape[0] else np.zeros(0, dtype=bool)
-        self._memory.add_trusted(pts[~moving_pts], pose, t)
+        self._memory.add_trusted(np.ascontiguousarray(pts[~moving_pts]), pose, t)
+        self._current = (pose, pts, measurement)
         policy = self.config.unknown_space.unknown.resolve(measurement.fov)
         self._avoid = policy is UnknownSpace.AVOID
         if self._avoid:
             self._regions.add(ObservedRegion.from_measurement(measurement), pose, t)
         return jumped
 
+    def _static_points(self, pose_now: Pose2D) -> tuple[np.ndarray, float]:
+        """(points (P, 2) body frame at pose_now, the spacing of the net some were thinned by)."""
+        if self._current is None:
+            return np.zeros((0, 2)), self.config.memory.point_spacing_m
+        pose_cloud, current, meas = self._current
+        now_from_cloud = pose_now.inverse().compose(pose_cloud)
+        cur = now_from_cloud.apply(current)
+        mem = self._memory.points_odom_m
+        mem = mem[self._memory.stamps_s >= self._last_stamp - self.config.memory.memory_s]
+        if mem.shape[0] and meas.is_scan:
+            # Remembered points in the scan's sensor frame; drop those the scan sees again.
+            sensor_from_odom = pose_cloud.compose(meas.sensor_pose).inverse()
+            scan = meas.data
+            q = np.ascontiguousarray(sensor_from_odom.apply(mem))
+            keep = np.empty(q.shape[0], dtype=np.bool_)
+            _not_seen_again(q, scan.angle_min_rad, scan.angle_increment_rad, scan.ranges_m, scan.range_min_m,
+                            meas.fov.range_max_m, self.config.memory.point_spacing_m + SEEN_AGAIN_TOLERANCE_M, keep)
+            mem = mem[keep]
+        # The memory's net spacing enters the OCP's distance whether or not a remembered
+        # point is used this step: a distance that changed with the memory's contents would
+        # make the vehicle move back and forth in front of an obstacle.
+        spacing = self.config.memory.point_spacing_m
+        if mem.shape[0] == 0:
+            return np.ascontiguousarray(cur), spacing
+        return np.concatenate((cur, pose_now.inverse().apply(mem))), spacing
+
     def scene(self, pose_now: Pose2D, now_s: float) -> Scene:
         """The constraints at the command time ``now_s``, body pose ``pose_now``."""
         n1 = self.horizon_steps + 1
-        static = self._memory.points(pose_now, stamp_s=self._last_stamp)
+        static, spacing = self._static_points(pose_now)
         times = now_s + self.sample_time_s * np.arange(n1)
         tracks = self._tracker.tracks
         views = []
@@ -181,7 +301,7 @@ class Perception:
 
         return Scene(
             static_m=np.ascontiguousarray(static),
-            point_spacing_m=self.config.memory.point_spacing_m,
+            point_spacing_m=spacing,
             moving_m=moving,
             moving_distance_m=mdist,
             unknown_m=unknown,

@@ -127,10 +127,12 @@ def _update(x, P, z, track_of, r2):  # pragma: no cover - compiled
 
 
 @nb.njit(cache=True, nogil=True)
-def _book(x, P, track_of, ext, hits, last_hit, extent, static, t, max_radius, v0):  # pragma: no cover
+def _book(x, P, track_of, ext, unreliable, hits, last_hit, extent, static, t, max_radius, v0):  # pragma: no cover
     """Hits, stamps and extents of the matched tracks; static structure (extent above
-    max_radius) gets its velocity held at zero with the prior's variance, so a track that
-    becomes small again re-estimates it from scratch."""
+    max_radius) and clusters whose centroid is unreliable this scan (occluded, cut by the
+    field of view: the centroid slides as the view changes) get their velocity held at
+    zero with the prior's variance, so a track that becomes small and fully visible again
+    re-estimates it from scratch."""
     for k in range(x.shape[0]):
         c = track_of[k]
         if c < 0:
@@ -138,7 +140,7 @@ def _book(x, P, track_of, ext, hits, last_hit, extent, static, t, max_radius, v0
         hits[k] += 1
         last_hit[k] = t
         extent[k] = ext[c]
-        static[k] = ext[c] > max_radius
+        static[k] = ext[c] > max_radius or unreliable[c]
         if static[k]:
             x[k, 2] = 0.0
             x[k, 3] = 0.0
@@ -317,15 +319,24 @@ class Tracker:
     def __len__(self) -> int:
         return int(self._ids.size)
 
-    def update(self, clusters: Clusters, odom_pose: Pose2D, stamp_s: float) -> TrackerUpdate:
+    def update(self, clusters: Clusters, odom_pose: Pose2D, stamp_s: float, unreliable: Any = None) -> TrackerUpdate:
         """One scan's clusters (body frame) observed at ``stamp_s`` from body pose
-        ``odom_pose`` (T_odom_body): predict, associate, update, birth, death."""
+        ``odom_pose`` (T_odom_body): predict, associate, update, birth, death.
+        unreliable: (C,) bool, clusters whose centroid does not follow the object this
+        scan (occluded or cut by the field of view); they are treated as static structure."""
         if not isinstance(clusters, Clusters):
             raise ValueError(f"clusters must be a Clusters, got {type(clusters).__name__}")
         if not isinstance(odom_pose, Pose2D):
             raise ValueError(f"odom_pose must be a Pose2D, got {type(odom_pose).__name__}")
         t = stamp("stamp_s", stamp_s)
-        return self._update(odom_pose.apply(clusters.centroids_m), clusters.extent_radius_m, clusters.counts, t)
+        flags = None
+        if unreliable is not None:
+            flags = np.asarray(unreliable)
+            if flags.dtype != np.bool_ or flags.shape != (len(clusters),):
+                raise ValueError(f"unreliable must be a bool array of shape ({len(clusters)},), "
+                                 f"got dtype {flags.dtype} shape {flags.shape}")
+        return self._update(odom_pose.apply(clusters.centroids_m), clusters.extent_radius_m, clusters.counts, t,
+                            flags)
 
     def update_odom(self, centroids_odom_m: Any, extent_radius_m: Any, stamp_s: float,
                     counts: Any = None) -> TrackerUpdate:
@@ -340,7 +351,8 @@ class Tracker:
             raise ValueError(f"counts must have shape ({z.shape[0]},), got {n.shape}")
         return self._update(z, ext, n, stamp("stamp_s", stamp_s))
 
-    def _update(self, z_all: np.ndarray, ext_all: np.ndarray, counts: np.ndarray, t: float) -> TrackerUpdate:
+    def _update(self, z_all: np.ndarray, ext_all: np.ndarray, counts: np.ndarray, t: float,
+                unreliable_all: np.ndarray | None = None) -> TrackerUpdate:
         cfg = self.config
         jumped = t < self._stamp - self.time_jump_tolerance_s
         if jumped:
@@ -352,12 +364,14 @@ class Tracker:
         usable = np.flatnonzero(counts >= self.min_cluster_points)
         z = np.ascontiguousarray(z_all[usable])
         ext = ext_all[usable]
+        unrel = (np.zeros(usable.size, dtype=np.bool_) if unreliable_all is None
+                 else np.ascontiguousarray(unreliable_all[usable]))
         r2 = cfg.measurement_noise_m ** 2
         track_of = _associate(self._x, self._P, z, r2, cfg.gate_chi2)
         _update(self._x, self._P, z, track_of, r2)
         matched = track_of >= 0
         v0 = cfg.initial_speed_std_mps ** 2
-        _book(self._x, self._P, track_of, ext, self._hits, self._last_hit, self._extent, self._static, t,
+        _book(self._x, self._P, track_of, ext, unrel, self._hits, self._last_hit, self._extent, self._static, t,
               cfg.max_moving_radius_m, v0)
         # births
         taken = np.zeros(z.shape[0], dtype=bool)
@@ -380,7 +394,7 @@ class Tracker:
             self._hits = np.concatenate((self._hits, np.ones(nn, dtype=np.int64)))
             self._last_hit = np.concatenate((self._last_hit, np.full(nn, t)))
             self._extent = np.concatenate((self._extent, ext[new]))
-            self._static = np.concatenate((self._static, ext[new] > cfg.max_moving_radius_m))
+            self._static = np.concatenate((self._static, (ext[new] > cfg.max_moving_radius_m) | unrel[new]))
             cluster_track[usable[new]] = ids_new
         # deaths
         alive = (t - self._last_hit) <= cfg.max_coast_s

@@ -338,8 +338,11 @@ class PenaltySolver:
         m = problem.cloud_m.shape[0]
         use_alm = st.method is OuterMethod.ALM and m > 0
         y = np.zeros((N + 1, m)) if use_alm else NO_MULTIPLIERS
-        if m > self._work.lists.idx.shape[1]:
-            self._work = self._work._replace(lists=NeighbourLists.create(N, m))
+        a = problem.unknown_m.shape[0]
+        lists = self._work.lists
+        if m > lists.idx.shape[1] or a > lists.aux_idx.shape[1]:
+            self._work = self._work._replace(lists=NeighbourLists.create(
+                N, max(m, lists.idx.shape[1]), max(a, lists.aux_idx.shape[1])))
         code, inner, outer, residual, violation, c, f = outer_kernel(
             u, ocp, y, use_alm, self._settings_cache(), deadline_ns, self._work, self.stats,
         )

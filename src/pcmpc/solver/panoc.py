@@ -96,6 +96,7 @@ def panoc_kernel(u, ocp, pen, lists, tol, max_iter, deadline_ns, work, stats, di
     out = u
     for j in range(nb_meta.shape[0]):
         nb_meta[j, 2] = -1.0
+        lists.aux_meta[j, 2] = -1.0
     x = W[9]  # tmp doubles as the current iterate once the Lipschitz estimate is done
     for i in range(n):
         a = lo[i]

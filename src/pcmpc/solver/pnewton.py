@@ -91,6 +91,7 @@ def pnewton_kernel(u, ocp, pen, lists, tol, max_iter, deadline_ns, work, stats, 
     bound = W[6]  # for active components: the bound they go to
     for j in range(nb_meta.shape[0]):
         nb_meta[j, 2] = -1.0
+        lists.aux_meta[j, 2] = -1.0
     for i in range(n):
         zeros[i] = 0.0
         v = u[i]

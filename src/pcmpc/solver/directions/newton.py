@@ -44,7 +44,13 @@ import numba as nb
 import numpy as np
 
 from ...kernel_data import AUGMENTED_STATE_SIZE as _NS
-from ...problem import FIRST_CONSTRAINED_STEP, extra_count, extra_point, neighbour_list_at, rollout_kernel
+from ...problem import (
+    FIRST_CONSTRAINED_STEP,
+    aux_list_radius2,
+    hessian_pair,
+    neighbour_list_at,
+    rollout_kernel,
+)
 from .riccati import riccati_direction_kernel
 
 __all__ = ["DIRECTION_LBFGS", "DIRECTION_NEWTON", "DIRECTION_GAUSS_NEWTON", "ENTRY_DEPTH_M",
@@ -80,7 +86,15 @@ def position_hessians_kernel(u, ocp, pen, lists, ro, H2):  # pragma: no cover - 
     c = pen.c
     d2 = ocp.distance_m * ocp.distance_m
     gs = 0.5 / ocp.distance_m
-    has_extra = ocp.movers.shape[1] > 0 or ocp.aux.shape[0] > 0
+    movers = ocp.movers
+    mdist = ocp.mover_distance_m
+    aux = ocp.aux
+    aux_counts = ocp.aux_counts
+    aidx = lists.aux_idx
+    ameta = lists.aux_meta
+    da = ocp.aux_distance_m
+    ra2 = aux_list_radius2(da, margin2)
+    has_extra = movers.shape[1] > 0 or aux.shape[0] > 0
     rollout_kernel(u, ocp.v0, ocp.dyn, P, ro.V)
     for j in range(n + 1):
         for a in range(2):
@@ -112,20 +126,22 @@ def position_hessians_kernel(u, ocp, pen, lists, ro, H2):  # pragma: no cover - 
                 curv -= 2.0 * gs * w
         if has_extra:
             # Moving obstacles and auxiliary points: the same terms with their distances.
-            for m in range(extra_count(ocp, j)):
-                ox, oy, dk = extra_point(ocp, j, m)
-                dx = px - ox
-                dy = py - oy
-                r2 = dx * dx + dy * dy
-                if r2 < dk * dk:
-                    gk = 0.5 / dk
-                    w = c * gk * (dk * dk - r2)
-                    kk = c * 4.0 * gk * gk
-                    active += 1
-                    hxx += kk * dx * dx
-                    hxy += kk * dx * dy
-                    hyy += kk * dy * dy
-                    curv -= 2.0 * gk * w
+            for k in range(movers.shape[1]):
+                act, a0, a1, a2, a3 = hessian_pair(px - movers[j, k, 0], py - movers[j, k, 1], mdist[j, k], c)
+                active += act
+                hxx += a0
+                hxy += a1
+                hyy += a2
+                curv += a3
+            cnt = neighbour_list_at(j, px, py, aux, aux_counts, aidx, ameta, ra2, margin2)
+            for q in range(cnt):
+                i = aidx[j, q]
+                act, a0, a1, a2, a3 = hessian_pair(px - aux[i, 0], py - aux[i, 1], da, c)
+                active += act
+                hxx += a0
+                hxy += a1
+                hyy += a2
+                curv += a3
         H2[j, 0, 0, 0] = hxx
         H2[j, 0, 0, 1] = hxy
         H2[j, 0, 1, 0] = hxy
@@ -196,7 +212,14 @@ def step_cap_kernel(d, ocp, pen, lists, margin, depth, ro):  # pragma: no cover
     P = ro.P
     DP = ro.LP
     DV = ro.LV
-    has_extra = ocp.movers.shape[1] > 0 or ocp.aux.shape[0] > 0
+    movers = ocp.movers
+    mdist = ocp.mover_distance_m
+    aux = ocp.aux
+    aux_counts = ocp.aux_counts
+    aidx = lists.aux_idx
+    ameta = lists.aux_meta
+    da = ocp.aux_distance_m
+    has_extra = movers.shape[1] > 0 or aux.shape[0] > 0
     t = dyn[0]
     a = dyn[1]
     kv = dyn[2]
@@ -239,10 +262,15 @@ def step_cap_kernel(d, ocp, pen, lists, margin, depth, ro):  # pragma: no cover
             if 0.0 < te < tau:
                 tau = te
         if has_extra:
-            # Moving obstacles and auxiliary points inactive at x, with their distances.
-            for mm in range(extra_count(ocp, j)):
-                ox, oy, dk = extra_point(ocp, j, mm)
-                tau = _entry_time(px - ox, py - oy, ex, ey, aa, dk, depth, tau)
+            # Moving obstacles and auxiliary points inactive at x, with their distances
+            # (auxiliary points from their list while the move stays within the margin).
+            for k in range(movers.shape[1]):
+                tau = _entry_time(px - movers[j, k, 0], py - movers[j, k, 1], ex, ey, aa, mdist[j, k], depth, tau)
+            aux_list = tau * np.sqrt(aa) <= margin and ameta[j, 2] >= 0.0
+            ma = int(ameta[j, 2]) if aux_list else aux_counts[j]
+            for q in range(ma):
+                i = aidx[j, q] if aux_list else q
+                tau = _entry_time(px - aux[i, 0], py - aux[i, 1], ex, ey, aa, da, depth, tau)
     return tau
 
 

@@ -1,0 +1,150 @@
+"""The perception layer in the loop (BackupController with stamps): moving obstacles,
+partial fields of view and unknown space, memory, latency — closed-loop regressions on
+seeded scenarios and a property test, each against an independent check (the simulator's
+true geometry and its own coverage test, or a brute-force polar test written here)."""
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from pcmpc import BackupController, CommandStatus, ControllerConfig, LaserScan
+from pcmpc.sim.lidar import Lidar
+from pcmpc.sim.plants import make_plant
+from pcmpc.sim.runner import run_closed_loop
+from pcmpc.sim.scenario import resolve_scenario
+
+D_S = ControllerConfig().safety.distance_m
+OFF = ControllerConfig(perception={"enabled": False})
+
+
+def _run(name, cfg=None, plant="kinematic", **run_changes):
+    cfg = cfg or ControllerConfig()
+    scen = resolve_scenario(name)
+    run = dataclasses.replace(scen.run, **run_changes) if run_changes else scen.run
+    return run_closed_loop(scen.world, BackupController(cfg), make_plant(plant, cfg.model),
+                           Lidar(scen.lidar, np.random.default_rng(0)), scen.waypoint_source(), scen.start_m, run,
+                           start_yaw_rad=scen.start_yaw_rad, name=scen.name)
+
+
+@pytest.mark.parametrize("name", ["walker_head_on", "walker_offset", "crowd_crossing"])
+def test_walkers_are_avoided_with_tracking_and_not_without(name):
+    body = resolve_scenario(name).run.body_radius_m
+    on = _run(name)
+    surface = float(np.min(on.moving_clearance_m)) + body
+    assert not np.any(on.contact) and on.termination.value != "collision"
+    # Target: the centre stays d_s - 5 cm from every walker surface (walkers <= 1.5 m/s).
+    assert surface >= D_S - 0.05, surface
+    off = _run(name, OFF)
+    surface_off = float(np.min(off.moving_clearance_m)) + body
+    # Today's behaviour (each scan a static world) lets them come well inside d_s.
+    assert surface_off < D_S - 0.1, surface_off
+
+
+def test_static_walls_are_not_taken_for_moving_obstacles():
+    # Scenario C threads openings in walls: wall ends seen edge-on make small clusters whose
+    # centroids slide with the view. They must not cost clearance to the static walls.
+    log = _run("C")
+    assert log.termination.value == "reached"
+    assert float(np.min(log.min_lidar_distance_m)) >= D_S - 0.01
+
+
+def test_memory_keeps_obstacles_that_left_the_view():
+    # A forward camera passes three pillars, then the set-point lies behind them. Without
+    # perception the vehicle flies back into a pillar; with it, it never enters unseen space
+    # (a holonomic vehicle whose camera never turns refuses to back into it: it stays put).
+    off = _run("pillars_turn_back", OFF)
+    assert off.termination.value == "collision"
+    on = _run("pillars_turn_back")
+    assert on.termination.value != "collision" and not np.any(on.contact)
+    assert int(np.sum(on.unseen_entries)) == 0
+
+
+@pytest.mark.parametrize("name", ["A_270", "A_180", "A_camera87", "C_270"])
+def test_partial_fields_of_view_never_plan_into_unseen_space(name):
+    # The simulator's own coverage check (true ranges of the scans in the window) counts
+    # predicted positions outside what the sensor truly observed.
+    log = _run(name)
+    assert int(np.sum(log.unseen_entries)) == 0
+    assert log.termination.value != "collision"
+
+
+@pytest.mark.parametrize("latency", [0.05, 0.1, 0.15])
+def test_latency_is_compensated(latency):
+    # Scan taken `latency` before it reaches the controller (stamped with its time): the
+    # clearance stays within 1 cm of d_s on the kinematic plant (the controller's model).
+    log = _run("A", scan_latency_s=latency)
+    assert log.termination.value == "reached"
+    assert float(np.min(log.min_true_distance_m)) >= D_S - 0.01
+
+
+def _observed(points, angle_min, inc, ranges, range_max, self_radius):
+    """Brute-force polar test of a single scan's observed region (REP 117 beams), sensor at
+    the origin: inside the self disc, or at a bearing some beam covers and no farther than
+    that beam saw (its return, range_max for +inf, nothing for NaN)."""
+    out = np.zeros(len(points), dtype=bool)
+    for i, (x, y) in enumerate(points):
+        r = math.hypot(x, y)
+        if r <= self_radius:
+            out[i] = True
+            continue
+        a = math.atan2(y, x)
+        for b, rb in enumerate(ranges):
+            beam = angle_min + b * inc
+            if abs(math.remainder(a - beam, 2 * math.pi)) <= 0.5 * inc + 1e-12:
+                seen = range_max if math.isinf(rb) and rb > 0 else (0.0 if math.isnan(rb) else min(rb, range_max))
+                if r <= seen:
+                    out[i] = True
+                    break
+    return out
+
+
+@settings(max_examples=25, deadline=None)
+@given(
+    span_deg=st.sampled_from([87.0, 180.0, 270.0]),
+    heading=st.floats(-math.pi, math.pi),
+    goal_bearing=st.floats(-math.pi, math.pi),
+    wall=st.floats(0.5, 3.0),
+    nan_fraction=st.floats(0.0, 0.3),
+    seed=st.integers(0, 2**31 - 1),
+)
+def test_no_predicted_position_in_unseen_space(span_deg, heading, goal_bearing, wall, nan_fraction, seed):
+    # A vehicle at rest with a partial scan (a wall `wall` m away in some directions, no
+    # return elsewhere, NaN dropouts): every predicted position of the command lies in the
+    # space the scan observed (or the vehicle's own disc), whatever the set-point.
+    rng = np.random.default_rng(seed)
+    n = int(span_deg) * 2 + 1
+    inc = math.radians(span_deg) / (n - 1)
+    angle_min = heading - math.radians(span_deg) / 2
+    ranges = np.where(rng.random(n) < 0.5, wall + rng.uniform(0, 2, n), np.inf)
+    ranges[rng.random(n) < nan_fraction] = np.nan
+    scan = LaserScan(ranges, angle_min_rad=angle_min, angle_increment_rad=inc, range_min_m=0.05, range_max_m=8.0)
+    ctrl = BackupController(ControllerConfig())
+    goal = 4.0 * np.array([math.cos(goal_bearing), math.sin(goal_bearing), 0.0])
+    cmd = ctrl.step([0, 0, 0], goal, scan, position_m=[0, 0, 0], stamp_s=1.0)
+    rho = ctrl.config.perception.unknown_space.self_radius_m
+    P = cmd.predicted_positions_m[:, :2]
+    inside = _observed(P, angle_min, inc, ranges, 8.0, rho + 1e-9)
+    assert inside.all(), (cmd.status, P[~inside])
+
+
+def test_recovery_at_a_wall_does_not_back_into_the_blind_sector():
+    # The issue's case: a 270-degree scanner, a wall 0.6 m ahead (inside d_s). Without the
+    # unknown-space policy RECOVERY backs straight into the 90-degree sector no beam has seen.
+    n = 1081
+    angle_min, inc = -0.75 * math.pi, 1.5 * math.pi / (n - 1)
+    a = angle_min + inc * np.arange(n)
+    with np.errstate(divide="ignore"):
+        ranges = np.where(np.cos(a) > 0.05, 0.6 / np.cos(a), np.inf)
+    ranges = np.where(ranges > 10.0, np.inf, ranges)
+    scan = LaserScan(ranges, angle_min_rad=angle_min, angle_increment_rad=inc, range_min_m=0.02, range_max_m=10.0)
+    old = BackupController(OFF).step([0, 0, 0], [-3.0, 0.0, 0.0], scan, position_m=[0, 0, 0], stamp_s=0.0)
+    assert old.velocity_mps[0] < -0.5  # today: straight back, into the blind sector
+    cmd = BackupController().step([0, 0, 0], [-3.0, 0.0, 0.0], scan, position_m=[0, 0, 0], stamp_s=0.0)
+    P = cmd.predicted_positions_m[:, :2]
+    assert _observed(P, angle_min, inc, ranges, 10.0, 0.15 + 1e-9).all(), (cmd.status, P)
+    assert cmd.status in (CommandStatus.RECOVERY, CommandStatus.OPTIMAL, CommandStatus.SAFE_SUBOPTIMAL,
+                          CommandStatus.FALLBACK)
