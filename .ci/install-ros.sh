@@ -18,6 +18,7 @@ APT_PACKAGES=(
   python3 python3-venv
   python3-rospy python3-rosmaster python3-rosgraph python3-roslaunch
   python3-std-msgs python3-sensor-msgs python3-geometry-msgs python3-nav-msgs python3-diagnostic-msgs
+  python3-visualization-msgs
 )
 missing=()
 for p in "${APT_PACKAGES[@]}"; do

@@ -77,3 +77,31 @@ def circle_ranges(angles_rad, center_m, radius_m):
     r = np.full(len(a), np.inf)
     r[hit] = b[hit] - np.sqrt(disc[hit])
     return r.astype(np.float32)
+
+
+# --- output stand-ins (visualization_msgs) ------------------------------------------------------
+
+
+class Point(NS):
+    def __init__(self, x=0.0, y=0.0, z=0.0):
+        super().__init__(x=x, y=y, z=z)
+
+
+class Marker:
+    """visualization_msgs/Marker's fields and constants (ROS 1 defaults: zero quaternion)."""
+
+    ARROW, CUBE, SPHERE, CYLINDER, LINE_STRIP = 0, 1, 2, 3, 4
+    ADD, DELETE, DELETEALL = 0, 2, 3
+
+    def __init__(self):
+        self.header = NS(stamp=None, frame_id="")
+        self.ns, self.id, self.type, self.action = "", 0, 0, 0
+        self.pose = NS(position=Point(), orientation=NS(x=0.0, y=0.0, z=0.0, w=0.0))
+        self.scale = NS(x=0.0, y=0.0, z=0.0)
+        self.color = NS(r=0.0, g=0.0, b=0.0, a=0.0)
+        self.points = []
+
+
+class MarkerArray:
+    def __init__(self):
+        self.markers = []

@@ -72,12 +72,14 @@ def test_command_equals_the_core_controller():
     res = loop.tick(100.05)
     assert not res.hover and res.status == "optimal" and res.diagnostic.level == DIAG_OK
     # The same numbers through the core API: bitwise equal (the solver's iteration count
-    # reacts to 1e-16 input changes, so the reference takes the odometry as converted).
+    # reacts to 1e-16 input changes, so the reference takes the odometry as converted),
+    # with the header stamps as measurement times and the tick as the command time.
     o = odometry_from_msg(odom(100.0, pos=(1.0, 2.0, 0.5), quat=yaw_quat(yaw), vel=(0.8, 0.0, 0.0)))
     np.testing.assert_allclose(o.velocity_mps, [0.8 * math.cos(yaw), 0.8 * math.sin(yaw), 0.0], atol=1e-15)
     ref = BackupController().step(o.velocity_mps, [5.0, 4.0, 0.5],
                                   LaserScan(obstacle_ranges().astype(float), -math.pi, 2 * math.pi / 360, 0.1, 10.0),
-                                  position_m=[1.0, 2.0, 0.5], yaw_rad=o.yaw_rad)
+                                  position_m=[1.0, 2.0, 0.5], yaw_rad=o.yaw_rad,
+                                  stamp_s=100.0, odometry_stamp_s=100.0, now_s=100.05)
     np.testing.assert_array_equal(res.command_mps, ref.velocity_mps)
     np.testing.assert_array_equal(res.velocity_body_mps, ref.velocity_local_mps)
     assert res.command_frame_id == "odom" and res.path_frame_id == "odom"
@@ -88,6 +90,9 @@ def test_command_equals_the_core_controller():
     np.testing.assert_allclose(res.path_m, [1.0, 2.0, 0.5] + ref.predicted_positions_m @ Rz.T, atol=1e-12)
     for key in ("solve_time_ms", "max_violation_m", "cloud_points", "nearest_point_m", "status", "command_mps"):
         assert key in res.diagnostic.values
+    # The scan was measured 50 ms before the tick, the odometry too.
+    assert res.diagnostic.values["latency_s"] == "0.0500" and res.diagnostic.values["odom_age_s"] == "0.0500"
+    assert ref.latency_s == pytest.approx(0.05)
     assert float(res.diagnostic.values["nearest_point_m"]) == pytest.approx(1.2, abs=0.01)
 
 
@@ -134,8 +139,13 @@ def test_stale_by_header_stamp_and_the_switch():
     assert res.hover and "scan header stamp is 1.00 s old" in res.reason
     loop.on_scan(scan(101.0, ranges=obstacle_ranges()), 100.0)  # 1 s in the future
     assert "in the future" in loop.tick(100.0).reason
-    loop.on_scan(scan(0.0, ranges=obstacle_ranges()), 100.0)
-    assert "stamp is 0" in loop.tick(100.0).reason
+    # A driver that does not stamp: the receipt time is the measurement time, with a
+    # warning (throttled), and the scan is used.
+    logs = loop.on_scan(scan(0.0, ranges=obstacle_ranges()), 100.02)
+    assert [e.level for e in logs] == ["warn"] and "header stamp 0" in logs[0].message
+    assert loop.on_scan(scan(0.0, ranges=obstacle_ranges()), 100.03) == []
+    res = loop.tick(100.05)
+    assert not res.hover and res.diagnostic.values["latency_s"] == "0.0200"
     relaxed = make_loop(stale_timeout_s=0.5, check_header_stamps=False)
     relaxed.on_scan(scan(99.0, ranges=obstacle_ranges()), 100.0)
     relaxed.on_odometry(odom(50.0), 100.0)

@@ -15,16 +15,37 @@ roll and pitch are ignored, as for any 2D-lidar avoidance. The command is world-
 (MAVROS ``setpoint_velocity/cmd_vel``) or, with ``command_frame: body``, in that local
 frame.
 
-Time. ``now_s`` is the node's clock (ROS time: wall or /clock). A message is stale when
-it was *received* more than ``stale_timeout_s`` ago or, with ``check_header_stamps``,
-when its header stamp differs from now by more than that. Stale, missing or rejected
-input gives the zero-velocity (hover) command, never motion computed from old data.
+Time: one clock. ``now_s`` (receipt and tick times) is the node's ROS clock
+(``node.get_clock().now()`` in ROS 2, ``rospy.Time.now()`` / ``rospy.get_time()`` in
+ROS 1: wall time, or /clock with use_sim_time), the clock the header stamps are on; never
+the host's monotonic clock. With ``check_header_stamps`` the header stamps are the
+measurement times given to the controller (``stamp_s`` = the scan / cloud stamp,
+``odometry_stamp_s`` = the odometry stamp, ``now_s`` = the tick), which propagates the
+state and moves the cloud to the tick time; a stamp of 0 (a driver that does not stamp)
+is replaced by the receipt time, with a throttled warning. Without it the receipt times
+are the measurement times.
+
+A message is stale when it was *received* more than ``stale_timeout_s`` ago or, with
+``check_header_stamps``, when its stamp is older than that, or later than the tick by
+more than ``future_stamp_tolerance_s`` (a smaller lead is taken as now). A message
+stamped before the previous one of its stream is out of order (dropped, the newer one
+stays in use) if by at most ``time_jump_tolerance_s``; further back, or the node clock
+itself going back that far, is a time jump backwards (a looped bag, a restarted
+simulation): the controller and every input but the goal are reset and the message
+that showed the jump starts the new timeline. Stale, missing or rejected input gives the
+zero-velocity (hover) command, never motion computed from old data.
+
+Perception hook: :meth:`ControlLoop.obstacle_input` turns the latest
+:class:`~pcmpc.ros.messages.SensorReading` of each sensor (points in the body frame,
+measurement time, field of view, range) into the controller's cloud and stamp;
+``ControlLoop.last_readings`` holds the readings of the last tick.
 """
 
 from __future__ import annotations
 
 import math
 import threading
+from collections import deque
 from dataclasses import dataclass, field
 from typing import Any, Callable
 
@@ -36,17 +57,21 @@ from .messages import (
     InputError,
     OdometryState,
     SensorMount,
+    SensorReading,
+    cloud_reading,
     goal_from_pose,
     odometry_from_msg,
     points_from_pointcloud2,
     read_header,
     scan_from_msg,
+    scan_reading,
 )
 from .params import ParsedParameters
 
 __all__ = [
     "LogEntry",
     "LogThrottle",
+    "ArrivalMonitor",
     "Diagnostic",
     "TickResult",
     "ControlLoop",
@@ -88,6 +113,42 @@ class LogThrottle:
         self._last.pop(key, None)
 
 
+class ArrivalMonitor:
+    """Gaps and bursts in one stream's receipt times, against its usual interval (the
+    median of the last ``window`` intervals, once ``min_intervals`` are known).
+
+    ``add(t)`` returns a note for a gap (an interval > ``gap_factor`` x usual: messages
+    dropped) or a burst (``burst_count`` messages each < ``burst_factor`` x usual after
+    the previous: queued messages delivered at once), else None."""
+
+    def __init__(self, window: int = 20, min_intervals: int = 5, gap_factor: float = 3.0,
+                 burst_factor: float = 0.25, burst_count: int = 3):
+        self.window, self.min_intervals = window, min_intervals
+        self.gap_factor, self.burst_factor, self.burst_count = gap_factor, burst_factor, burst_count
+        self.reset()
+
+    def reset(self) -> None:
+        self._intervals: deque[float] = deque(maxlen=self.window)
+        self._last: float | None = None
+        self._fast = 0
+
+    def add(self, t: float) -> str | None:
+        note = None
+        if self._last is not None:
+            dt = t - self._last
+            if len(self._intervals) >= self.min_intervals:
+                usual = float(np.median(self._intervals))
+                if usual > 0.0 and dt > self.gap_factor * usual:
+                    note = f"gap of {dt:.2f} s (usual interval {usual:.3f} s): messages dropped?"
+                self._fast = self._fast + 1 if dt < self.burst_factor * usual else 0
+                if self._fast == self.burst_count - 1:
+                    note = (f"burst of {self.burst_count} messages within {self.burst_factor:g} x the usual "
+                            f"interval ({usual:.3f} s): the newest is used")
+            self._intervals.append(dt)
+        self._last = t
+        return note
+
+
 @dataclass(frozen=True)
 class Diagnostic:
     """One diagnostic_msgs/DiagnosticStatus: level (DIAG_*), name, message, key/values."""
@@ -125,19 +186,31 @@ class TickResult:
     path_yaw_rad: float
     diagnostic: Diagnostic
     logs: list[LogEntry] = field(default_factory=list)
+    tracks: tuple = ()
+    local_origin_m: np.ndarray = field(default_factory=lambda: np.zeros(3))
 
 
 @dataclass
 class _Slot:
-    """Latest message of one input stream."""
+    """Latest message of one input stream. stamp_s: its measurement time (the header
+    stamp, or the receipt time); last_stamp_s: that of the last accepted message (for
+    the order and time-jump checks)."""
 
     value: Any = None
     error: str | None = None
     receipt_s: float | None = None
     stamp_s: float | None = None
+    last_stamp_s: float | None = None
     frame_id: str = ""
     received: int = 0
     rejected: int = 0
+    out_of_order: int = 0
+    monitor: ArrivalMonitor = field(default_factory=ArrivalMonitor)
+
+    def clear_timeline(self) -> None:
+        """Forget the message and its times (a time jump); the counters stay."""
+        self.value, self.error, self.receipt_s, self.stamp_s, self.last_stamp_s = None, None, None, None, None
+        self.monitor.reset()
 
 
 # ---------------------------------------------------------------------------------------
@@ -171,8 +244,11 @@ class ControlLoop:
         self._goal = _Slot()
         self._pending: list[LogEntry] = []
         self._bad: set[str] = set()  # streams whose last message was refused (for the recovery note)
+        self._clock_s: float | None = None  # latest node time seen (for jumps of the node clock)
+        self.last_readings: tuple[SensorReading, ...] = ()
         self.ticks = 0
         self.hover_ticks = 0
+        self.time_jumps = 0
 
     # -- inputs ---------------------------------------------------------------------------
 
@@ -202,18 +278,58 @@ class ControlLoop:
 
         t0 = time.perf_counter()
         self.controller.step(velocity_mps=[0.0, 0.0, 0.0], waypoint=[1.0, 0.0, 0.0],
-                             cloud=np.array([[2.0, 0.5], [2.0, -0.5]]), position_m=[0.0, 0.0, 0.0])
+                             cloud=np.array([[2.0, 0.5], [2.0, -0.5]]), position_m=[0.0, 0.0, 0.0],
+                             stamp_s=0.0, odometry_stamp_s=0.0, now_s=0.0)
         self.controller.reset()
         return time.perf_counter() - t0
 
+    # -- time -----------------------------------------------------------------------------
+
+    def _time_jump(self, reason: str, now_s: float, logs: list[LogEntry]) -> None:
+        """Time ran backwards: forget the controller's history and every input of the old
+        timeline (the goal stays: it is a place, not a measurement)."""
+        self.time_jumps += 1
+        self.controller.reset()
+        for slot in (self._scan, self._cloud, self._odom):
+            slot.clear_timeline()
+        self._clock_s = float(now_s)
+        if self.throttle.allow("time_jump", now_s):
+            logs.append(LogEntry("warn", f"time jump backwards ({reason}; a bag looped or the simulation restarted?): "
+                                         f"controller and inputs reset, waiting for fresh data "
+                                         f"({self.time_jumps} so far)"))
+
+    def _check_clock(self, now_s: float, logs: list[LogEntry]) -> None:
+        last = self._clock_s
+        if last is not None and now_s < last - self.params.time_jump_tolerance_s:
+            self._time_jump(f"node clock went back {last - now_s:.2f} s", now_s, logs)
+        elif last is None or now_s > last:
+            self._clock_s = float(now_s)
+
+    def _measurement_time(self, stamp_s: float, now_s: float, key: str, label: str, topic: str,
+                          logs: list[LogEntry]) -> float:
+        """The time the controller is told a message was measured at (see the module doc)."""
+        if not self.params.check_header_stamps:
+            return float(now_s)
+        if stamp_s == 0.0:
+            if self.throttle.allow(f"{key}.zero_stamp", now_s):
+                logs.append(LogEntry("warn", f"{label} on '{topic}' has header stamp 0 (the driver does not stamp?): "
+                                             f"using the receipt time, transport delay not compensated"))
+            return float(now_s)
+        return stamp_s
+
+    # -- inputs (continued) -------------------------------------------------------------------
+
     def _store(self, slot: _Slot, key: str, label: str, topic: str, now_s: float, parse) -> list[LogEntry]:
+        """Parse and keep one message; ``parse()`` returns (value, header stamp, frame id),
+        or (value_of(stamp), ...) when the value is a callable of the measurement time."""
         logs: list[LogEntry] = []
         with self._lock:
+            self._check_clock(now_s, logs)
             slot.received += 1
-            slot.receipt_s = float(now_s)
             try:
                 value, stamp_s, frame_id = parse()
             except InputError as exc:
+                slot.receipt_s = float(now_s)
                 slot.value, slot.error, slot.stamp_s = None, str(exc), None
                 slot.rejected += 1
                 self._bad.add(key)
@@ -221,6 +337,28 @@ class ControlLoop:
                     logs.append(LogEntry("error", f"{label} on '{topic}' refused ({slot.rejected} so far): {exc}; "
                                                   f"sending the hover command"))
                 return logs
+            if key != "goal":
+                stamp_s = self._measurement_time(stamp_s, now_s, key, label, topic, logs)
+                last = slot.last_stamp_s
+                if last is not None and stamp_s < last:
+                    back = last - stamp_s
+                    if back > self.params.time_jump_tolerance_s:
+                        self._time_jump(f"{label} stamp went back {back:.2f} s", now_s, logs)
+                    else:
+                        slot.out_of_order += 1
+                        if self.throttle.allow(f"{key}.out_of_order", now_s):
+                            logs.append(LogEntry("warn", f"{label} on '{topic}' out of order: stamped {1e3 * back:.0f} ms "
+                                                         f"before the previous one; dropped, the newer one stays in "
+                                                         f"use ({slot.out_of_order} so far)"))
+                        return logs
+                if stamp_s <= now_s + self.params.future_stamp_tolerance_s:
+                    slot.last_stamp_s = stamp_s  # a stamp from the future must not hold back the next ones
+                note = slot.monitor.add(float(now_s))
+                if note is not None and self.throttle.allow(f"{key}.arrival", now_s):
+                    logs.append(LogEntry("warn", f"{label} on '{topic}': {note}"))
+            if callable(value):
+                value = value(stamp_s)
+            slot.receipt_s = float(now_s)
             slot.value, slot.error, slot.stamp_s, slot.frame_id = value, None, stamp_s, frame_id
             if key in self._bad:
                 self._bad.discard(key)
@@ -233,15 +371,18 @@ class ControlLoop:
         def parse():
             scan = scan_from_msg(msg, self.params.scan_max_nan_fraction)
             stamp, frame_id = read_header(msg, "scan")
-            return self.mount.to_body(scan.to_points()), stamp, frame_id
+            return (lambda t: scan_reading(scan, self.mount, t, frame_id)), stamp, frame_id
         return self._store(self._scan, "scan", "scan", self.params.scan_topic, now_s, parse)
 
     def on_pointcloud(self, msg: Any, now_s: float) -> list[LogEntry]:
         """A sensor_msgs/PointCloud2 arrived."""
+        p = self.params
+
         def parse():
-            pts = points_from_pointcloud2(msg, self.params.pointcloud_z_min_m, self.params.pointcloud_z_max_m)
+            pts = points_from_pointcloud2(msg, p.pointcloud_z_min_m, p.pointcloud_z_max_m)
             stamp, frame_id = read_header(msg, "pointcloud")
-            return self.mount.to_body(pts), stamp, frame_id
+            return (lambda t: cloud_reading(pts, self.mount, t, frame_id, p.pointcloud_fov_deg,
+                                            p.pointcloud_range_max_m)), stamp, frame_id
         return self._store(self._cloud, "pointcloud", "point cloud", self.params.pointcloud_topic, now_s, parse)
 
     def on_odometry(self, msg: Any, now_s: float) -> list[LogEntry]:
@@ -273,8 +414,9 @@ class ControlLoop:
     def _problem(self, slot: _Slot, key: str, label: str, topic: str, now_s: float) -> tuple[int, str] | None:
         """None if the stream is usable now, else (diagnostic level, reason)."""
         timeout = self.params.stale_timeout_s
-        if slot.received == 0:
-            return DIAG_STALE, f"waiting for {label} on '{topic}'"
+        if slot.receipt_s is None:
+            after = " (after a time jump)" if self.time_jumps and slot.received else ""
+            return DIAG_STALE, f"waiting for {label} on '{topic}'{after}"
         if slot.error is not None:
             return DIAG_ERROR, f"{label} refused: {slot.error}"
         age = now_s - slot.receipt_s
@@ -282,12 +424,26 @@ class ControlLoop:
             return DIAG_STALE, f"no {label} for {age:.2f} s (stale_timeout_s {timeout} s)"
         if self.params.check_header_stamps and key != "goal":
             stamp_age = now_s - slot.stamp_s
-            if abs(stamp_age) > timeout:
-                when = "old" if stamp_age > 0 else "in the future"
-                hint = " (stamp is 0: unset by the driver?)" if slot.stamp_s == 0.0 else ""
-                return DIAG_STALE, (f"{label} header stamp is {abs(stamp_age):.2f} s {when} (stale_timeout_s "
-                                    f"{timeout} s){hint}; clocks out of sync? see check_header_stamps")
+            lead = self.params.future_stamp_tolerance_s
+            if stamp_age > timeout:
+                return DIAG_STALE, (f"{label} header stamp is {stamp_age:.2f} s old (stale_timeout_s "
+                                    f"{timeout} s); clocks out of sync? see check_header_stamps")
+            if -stamp_age > lead:
+                return DIAG_STALE, (f"{label} header stamp is {-stamp_age:.2f} s in the future "
+                                    f"(future_stamp_tolerance_s {lead} s); clocks out of sync? see check_header_stamps")
         return None
+
+    def obstacle_input(self, readings: list[SensorReading]) -> tuple[np.ndarray, float]:
+        """The perception hook: the latest reading of each enabled sensor (scan first)
+        -> (cloud (P, 2) in the body frame, its measurement time) for the controller.
+
+        Today the points of all readings are used together, as measured at the oldest
+        reading's time (a scan and a cloud taken a few ms apart: the error is the
+        vehicle's motion in between). The readings also carry each sensor's field of
+        view and range (``SensorReading``), which the perception layer is to read here."""
+        parts = [r.points_m for r in readings]
+        cloud = np.concatenate(parts) if len(parts) > 1 else parts[0]
+        return cloud, min(r.stamp_s for r in readings)
 
     def _world_frame(self) -> str:
         if self.params.world_frame:
@@ -305,6 +461,7 @@ class ControlLoop:
             logs.append(LogEntry(log_level, f"hovering: {reason}"))
         zero = np.zeros(3)
         vals = {"status": status, "reason": reason, "command_mps": "0 0 0"}
+        vals.update(self._counters())
         vals.update(values or {})
         world = self._world_frame()
         return TickResult(
@@ -326,6 +483,7 @@ class ControlLoop:
         with self._lock:
             self.ticks += 1
             logs: list[LogEntry] = []
+            self._check_clock(now_s, logs)
             p = self.params
             streams = [(self._odom, "odom", "odometry", p.odom_topic)]
             if p.scan_topic:
@@ -346,11 +504,15 @@ class ControlLoop:
             if goal.frame_id and goal.frame_id != world:
                 return self._hover(now_s, DIAG_ERROR, f"goal is in frame '{goal.frame_id}', odometry / world in "
                                                       f"'{world}': transform the goal first", "goalframe", logs)
-            parts = [slot.value for slot, key, _, _ in streams if key != "odom"]
-            cloud = np.concatenate(parts) if len(parts) > 1 else parts[0]
+            # A stamp within future_stamp_tolerance_s after now is taken as now.
+            readings = [slot.value if slot.value.stamp_s <= now_s else slot.value.restamped(now_s)
+                        for slot, key, _, _ in streams if key != "odom"]
+            self.last_readings = tuple(readings)
+            cloud, stamp_s = self.obstacle_input(readings)
             try:
                 cmd = self.controller.step(velocity_mps=odom.velocity_mps, waypoint=goal.position_m, cloud=cloud,
-                                           position_m=odom.position_m, yaw_rad=odom.yaw_rad)
+                                           position_m=odom.position_m, yaw_rad=odom.yaw_rad, stamp_s=stamp_s,
+                                           odometry_stamp_s=min(self._odom.stamp_s, now_s), now_s=now_s)
             except Exception as exc:  # noqa: BLE001 - the node must keep running and hover
                 return self._hover(now_s, DIAG_ERROR, f"controller error: {type(exc).__name__}: {exc}",
                                    "controller", logs)
@@ -366,7 +528,10 @@ class ControlLoop:
                 "cloud_points": str(int(cloud.shape[0])),
                 "nearest_point_m": f"{nearest:.3f}",
                 "safety_distance_m": f"{self.config.safety.distance_m:g}",
-                "odom_age_s": f"{now_s - self._odom.receipt_s:.3f}",
+                "latency_s": f"{getattr(cmd, 'latency_s', 0.0):.4f}",
+                "odom_age_s": f"{getattr(cmd, 'odometry_age_s', 0.0):.4f}",
+                "tracks": str(len(getattr(cmd, "tracks", ()))),
+                **self._counters(),
             }
             reason = str(getattr(cmd, "fallback_reason", "") or "")
             if hasattr(cmd, "predicted_violation_m"):
@@ -401,17 +566,24 @@ class ControlLoop:
                 command_mps=command.copy(), velocity_world_mps=v_world.copy(), velocity_body_mps=v_body.copy(),
                 command_frame_id=world if p.command_frame == "world" else self._body_frame(),
                 hover=False, reason=reason, status=status_value, path_m=path, path_frame_id=world,
-                path_yaw_rad=odom.yaw_rad, diagnostic=diag, logs=logs,
+                path_yaw_rad=odom.yaw_rad, diagnostic=diag, logs=logs, tracks=tuple(getattr(cmd, "tracks", ())),
+                local_origin_m=odom.position_m.copy(),
             )
 
+    def _counters(self) -> dict[str, str]:
+        return {"time_jumps": str(self.time_jumps),
+                "out_of_order": str(self._scan.out_of_order + self._cloud.out_of_order + self._odom.out_of_order)}
+
     def stats(self) -> dict[str, int]:
-        """Counters: ticks, hover ticks, messages received / refused per stream."""
+        """Counters: ticks, hover ticks, time jumps, messages received / refused / out of
+        order per stream."""
         with self._lock:
-            out = {"ticks": self.ticks, "hover_ticks": self.hover_ticks}
+            out = {"ticks": self.ticks, "hover_ticks": self.hover_ticks, "time_jumps": self.time_jumps}
             for key, slot in (("scan", self._scan), ("pointcloud", self._cloud), ("odom", self._odom),
                               ("goal", self._goal)):
                 out[f"{key}_received"] = slot.received
                 out[f"{key}_rejected"] = slot.rejected
+                out[f"{key}_out_of_order"] = slot.out_of_order
             return out
 
 

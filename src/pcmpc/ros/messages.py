@@ -12,11 +12,13 @@ the ``rosbags`` reader (replay), and the tests feed them plain stand-ins.
     goal_from_pose(msg) -> GoalState
     quaternion_to_matrix(x, y, z, w), yaw_from_matrix(R), yaw_quaternion(yaw)
     SensorMount(x_m, y_m, yaw_rad).to_body(points)
+    SensorReading, scan_reading(scan, ...), cloud_reading(points, ...)   # what perception reads
     to_plain(value)                             # ROS containers -> lists
 
     # one control period -> messages (the middleware's classes in OutputTypes)
-    publish_tick(result, stamp, types, hardware_id, cmd_pub, path_pub, diag_pub)
+    publish_tick(result, stamp, types, hardware_id, cmd_pub, path_pub, diag_pub, markers=, markers_pub=)
     zero_command(types, stamp)
+    TrackMarkers(MarkerTypes).build(tracks, origin_m, yaw_rad, frame_id, stamp) -> MarkerArray
 
 Frames. ``world``: the odometry's ``header.frame_id`` (or the ``world_frame``
 parameter); goals must be given in it. ``body``: the odometry's ``child_frame_id``;
@@ -28,6 +30,7 @@ sensor's, attached to the body, placed by the ``sensor_*`` parameters.
 from __future__ import annotations
 
 import array
+import dataclasses
 import math
 from dataclasses import dataclass
 from typing import Any, Callable
@@ -52,7 +55,12 @@ __all__ = [
     "yaw_from_matrix",
     "yaw_quaternion",
     "SensorMount",
+    "SensorReading",
+    "scan_reading",
+    "cloud_reading",
     "OutputTypes",
+    "MarkerTypes",
+    "TrackMarkers",
     "publish_tick",
     "zero_command",
 ]
@@ -335,6 +343,62 @@ class SensorMount:
         return np.ascontiguousarray(points @ R.T + np.array([self.x_m, self.y_m]))
 
 
+@dataclass(frozen=True)
+class SensorReading:
+    """One converted scan or point cloud, as the loop keeps it: what the controller (and
+    the perception layer) reads of a sensor message.
+
+    kind: 'scan' or 'pointcloud'. points_m (P, 2): returns in the body frame (m).
+    stamp_s: the measurement time on the node clock (s): the header stamp, or the
+    receipt time when the stamp is 0 or header stamps are not used. frame_id: the
+    sensor frame. fov_min_rad, fov_max_rad: the field of view in the sensor frame
+    (angles from its x axis, counter-clockwise; full_circle when it covers 360 degrees);
+    range_min_m, range_max_m: the sensor's range (m; inf when unknown). mount: where the
+    sensor frame sits on the body. scan: the pcmpc.LaserScan (beams and their angles;
+    None for a cloud).
+    """
+
+    kind: str
+    points_m: np.ndarray
+    stamp_s: float
+    frame_id: str
+    fov_min_rad: float
+    fov_max_rad: float
+    range_min_m: float
+    range_max_m: float
+    mount: SensorMount
+    scan: LaserScan | None = None
+
+    @property
+    def full_circle(self) -> bool:
+        return self.fov_max_rad - self.fov_min_rad >= 2.0 * math.pi - 1e-9
+
+    def restamped(self, stamp_s: float) -> "SensorReading":
+        """The same reading with another measurement time."""
+        return dataclasses.replace(self, stamp_s=float(stamp_s))
+
+
+def scan_reading(scan: LaserScan, mount: SensorMount, stamp_s: float, frame_id: str) -> SensorReading:
+    """A LaserScan's reading: field of view from its beams (angle_min to the last beam's
+    angle, widened by one increment to a full circle when the beams cover it)."""
+    first = scan.angle_min_rad
+    last = first + scan.angle_increment_rad * (scan.ranges_m.size - 1)
+    if last - first + scan.angle_increment_rad >= 2.0 * math.pi - 1e-6:
+        first, last = -math.pi, math.pi  # the beams go all the way round
+    return SensorReading("scan", mount.to_body(scan.to_points()), float(stamp_s), frame_id, first, last,
+                         scan.range_min_m, scan.range_max_m, mount, scan)
+
+
+def cloud_reading(points: np.ndarray, mount: SensorMount, stamp_s: float, frame_id: str, fov_deg: float,
+                  range_max_m: float) -> SensorReading:
+    """A PointCloud2's reading: (P, 2) points in the cloud frame; the field of view comes
+    from configuration (``pointcloud_fov_deg``, centred on the cloud frame's x axis, and
+    ``pointcloud_range_max_m``) since a cloud does not carry it."""
+    half = 0.5 * math.radians(fov_deg)
+    return SensorReading("pointcloud", mount.to_body(points), float(stamp_s), frame_id, -half, half,
+                         0.0, float(range_max_m), mount, None)
+
+
 
 # ---------------------------------------------------------------------------------------
 # What a tick publishes
@@ -363,13 +427,105 @@ def zero_command(types: OutputTypes, stamp: Any) -> Any:
     return cmd
 
 
+@dataclass(frozen=True)
+class MarkerTypes:
+    """The middleware's visualization_msgs/MarkerArray, visualization_msgs/Marker and
+    geometry_msgs/Point classes (any classes with the ROS field names and Marker's
+    constants ARROW, CYLINDER, LINE_STRIP, ADD, DELETE)."""
+
+    marker_array: type
+    marker: type
+    point: type
+
+
+class TrackMarkers:
+    """visualization_msgs/MarkerArray of the tracked obstacles, one call per tick.
+
+    Per track (``TrackedObstacle``, local frame at the command time) three markers with
+    the track's id in three namespaces: ``pcmpc/track`` a cylinder at the current
+    position (diameter 2 radius_m, HEIGHT_M tall, centred at the vehicle's height),
+    ``pcmpc/track_velocity`` an arrow from it along the velocity (its length the distance
+    covered in ARROW_TIME_S; moving tracks only) and ``pcmpc/track_prediction`` a line
+    strip through the predicted positions. All in the world frame, placed like the
+    predicted path (local origin ``origin_m``, heading ``yaw_rad``). Markers shown last
+    time whose track (or arrow) is gone are sent with action DELETE, so RViz never keeps
+    a stale obstacle.
+    """
+
+    NAMESPACES = ("pcmpc/track", "pcmpc/track_velocity", "pcmpc/track_prediction")
+    HEIGHT_M = 0.5
+    ARROW_TIME_S = 1.0
+    MOVING_RGBA = (1.0, 0.35, 0.1, 0.8)
+    STATIC_RGBA = (0.6, 0.6, 0.6, 0.6)
+
+    def __init__(self, types: MarkerTypes):
+        self.types = types
+        self._shown: set[tuple[str, int]] = set()
+
+    def _marker(self, ns: str, marker_id: int, kind: int, frame_id: str, stamp: Any, rgba) -> Any:
+        m = self.types.marker()
+        m.header.stamp = stamp
+        m.header.frame_id = frame_id
+        m.ns, m.id, m.type, m.action = ns, marker_id, kind, self.types.marker.ADD
+        m.pose.orientation.w = 1.0  # identity (ROS 1's default quaternion is all zeros)
+        m.color.r, m.color.g, m.color.b, m.color.a = (float(c) for c in rgba)
+        return m
+
+    def _point(self, xy, z: float) -> Any:
+        return self.types.point(x=float(xy[0]), y=float(xy[1]), z=float(z))
+
+    def build(self, tracks: Any, origin_m: Any, yaw_rad: float, frame_id: str, stamp: Any) -> Any:
+        """The MarkerArray for this tick's ``tracks`` (adds, then deletes of vanished ones)."""
+        M = self.types.marker
+        origin = np.asarray(origin_m, dtype=float).reshape(3)
+        c, s = math.cos(yaw_rad), math.sin(yaw_rad)
+        R = np.array([[c, -s], [s, c]])
+        z = origin[2]
+        markers, shown = [], set()
+        for t in tracks:
+            mid = int(t.track_id) % (1 << 31)  # Marker.id is int32
+            rgba = self.MOVING_RGBA if t.moving else self.STATIC_RGBA
+            p = origin[:2] + R @ np.asarray(t.position_m, dtype=float)
+            body = self._marker(self.NAMESPACES[0], mid, M.CYLINDER, frame_id, stamp, rgba)
+            body.pose.position.x, body.pose.position.y, body.pose.position.z = float(p[0]), float(p[1]), float(z)
+            body.scale.x = body.scale.y = 2.0 * float(t.radius_m)
+            body.scale.z = self.HEIGHT_M
+            markers.append(body)
+            shown.add((self.NAMESPACES[0], mid))
+            v = R @ np.asarray(t.velocity_mps, dtype=float)
+            if t.moving and float(np.linalg.norm(v)) > 1e-6:
+                arrow = self._marker(self.NAMESPACES[1], mid, M.ARROW, frame_id, stamp, rgba)
+                arrow.points = [self._point(p, z), self._point(p + self.ARROW_TIME_S * v, z)]
+                arrow.scale.x, arrow.scale.y, arrow.scale.z = 0.05, 0.1, 0.1  # shaft, head diameter, head length
+                markers.append(arrow)
+                shown.add((self.NAMESPACES[1], mid))
+            pred = np.asarray(t.predicted_positions_m, dtype=float).reshape(-1, 2)
+            strip = self._marker(self.NAMESPACES[2], mid, M.LINE_STRIP, frame_id, stamp, rgba)
+            strip.points = [self._point(origin[:2] + R @ q, z) for q in pred]
+            strip.scale.x = 0.03  # line width
+            markers.append(strip)
+            shown.add((self.NAMESPACES[2], mid))
+        for ns, mid in sorted(self._shown - shown):
+            gone = self.types.marker()
+            gone.header.stamp = stamp
+            gone.header.frame_id = frame_id
+            gone.ns, gone.id, gone.action = ns, mid, M.DELETE
+            markers.append(gone)
+        self._shown = shown
+        arr = self.types.marker_array()
+        arr.markers = markers
+        return arr
+
+
 def publish_tick(result: Any, stamp: Any, types: OutputTypes, hardware_id: str,
-                 cmd_pub: Any, path_pub: Any, diag_pub: Any) -> None:
+                 cmd_pub: Any, path_pub: Any, diag_pub: Any, markers: TrackMarkers | None = None,
+                 markers_pub: Any = None) -> None:
     """Publish one :class:`pcmpc.ros.loop.TickResult`: the command (TwistStamped, in
     ``result.command_frame_id``), the predicted path (Path of PoseStamped, world frame,
-    every pose yawed by ``result.path_yaw_rad``) and a DiagnosticArray with its one
-    status, all stamped ``stamp`` (the middleware's time message). The command goes out
-    first: if a later message fails, the vehicle has its command."""
+    every pose yawed by ``result.path_yaw_rad``), a DiagnosticArray with its one status
+    and, with ``markers``, the tracks' MarkerArray, all stamped ``stamp`` (the
+    middleware's time message). The command goes out first: if a later message fails,
+    the vehicle has its command."""
     cmd = types.twist_stamped()
     cmd.header.stamp = stamp
     cmd.header.frame_id = result.command_frame_id
@@ -394,3 +550,6 @@ def publish_tick(result: Any, stamp: Any, types: OutputTypes, hardware_id: str,
                                           hardware_id=hardware_id,
                                           values=[types.key_value(key=k, value=v) for k, v in d.values.items()])]
     diag_pub.publish(arr)
+    if markers is not None and markers_pub is not None:
+        markers_pub.publish(markers.build(result.tracks, result.local_origin_m, result.path_yaw_rad,
+                                          result.path_frame_id, stamp))

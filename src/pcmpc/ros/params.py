@@ -72,7 +72,15 @@ NODE_PARAMETERS: tuple[ParamSpec, ...] = (
               "scan / cloud / odometry older than this (by receipt, and by header stamp if "
               "check_header_stamps) gives the hover command"),
     ParamSpec("check_header_stamps", "bool", True, "-",
-              "also judge staleness by header.stamp against the node clock (needs synchronised clocks)"),
+              "use header.stamp as the measurement time (latency compensation) and judge staleness by it "
+              "against the node clock (needs one clock); false: the receipt time is the measurement time"),
+    ParamSpec("future_stamp_tolerance_s", "float", 0.05, "s",
+              "a header stamp up to this far after the node clock is taken as now (clock skew, /clock "
+              "delivery); further in the future gives the hover command"),
+    ParamSpec("time_jump_tolerance_s", "float", 0.5, "s",
+              "an input stamp (or the node clock) earlier than the previous one by more than this is a "
+              "time jump backwards (bag looped, simulation restarted): the controller and the loop reset; "
+              "less is an out-of-order message, dropped"),
     ParamSpec("scan_topic", "str", "scan", "-", "sensor_msgs/LaserScan input; empty string disables it"),
     ParamSpec("pointcloud_topic", "str", "", "-",
               "sensor_msgs/PointCloud2 input (x, y fields, z band below); empty string disables it"),
@@ -81,6 +89,9 @@ NODE_PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec("cmd_topic", "str", "cmd_vel", "-",
               "geometry_msgs/TwistStamped output (MAVROS: mavros/setpoint_velocity/cmd_vel)"),
     ParamSpec("path_topic", "str", "predicted_path", "-", "nav_msgs/Path output: the predicted trajectory, world frame"),
+    ParamSpec("tracks_topic", "str", "tracked_obstacles", "-",
+              "visualization_msgs/MarkerArray output: tracked obstacles (body, velocity, prediction), world "
+              "frame; empty string disables it"),
     ParamSpec("diagnostics_topic", "str", "/diagnostics", "-", "diagnostic_msgs/DiagnosticArray output, one status per tick"),
     ParamSpec("world_frame", "str", "", "-",
               "world frame id; empty: the odometry's header.frame_id (odometry in another frame is refused)"),
@@ -89,6 +100,10 @@ NODE_PARAMETERS: tuple[ParamSpec, ...] = (
               "world: world-aligned linear velocity (MAVROS convention); body: the yawed local frame"),
     ParamSpec("pointcloud_z_min_m", "float", -0.3, "m", "PointCloud2 points below this z (cloud frame) are ignored"),
     ParamSpec("pointcloud_z_max_m", "float", 0.3, "m", "PointCloud2 points above this z (cloud frame) are ignored"),
+    ParamSpec("pointcloud_fov_deg", "float", 360.0, "deg",
+              "PointCloud2 sensor's horizontal field of view, centred on the cloud frame's x axis (in (0, 360])"),
+    ParamSpec("pointcloud_range_max_m", "float", math.inf, "m",
+              "PointCloud2 sensor's maximum range (inf: unknown / unlimited)"),
     ParamSpec("sensor_x_m", "float", 0.0, "m", "scan / cloud frame origin in the body frame, x (forward)"),
     ParamSpec("sensor_y_m", "float", 0.0, "m", "scan / cloud frame origin in the body frame, y (left)"),
     ParamSpec("sensor_yaw_rad", "float", 0.0, "rad", "scan / cloud frame yaw in the body frame"),
@@ -103,7 +118,7 @@ IGNORED_PARAMETERS = ("use_sim_time", "start_type_description_service", "params_
 _IGNORED_PREFIXES = ("qos_overrides.",)
 
 _NODE_NAMES = {s.name for s in NODE_PARAMETERS}
-_ALLOWED_INF = {"pointcloud_z_min_m", "pointcloud_z_max_m"}
+_ALLOWED_INF = {"pointcloud_z_min_m", "pointcloud_z_max_m", "pointcloud_range_max_m"}
 
 # Meaning of the ControllerConfig fields, for the parameter table (docs/ros.md).
 _CONTROLLER_DESCRIPTIONS = {
@@ -223,18 +238,23 @@ class NodeParams:
     rate_hz: float = 10.0
     stale_timeout_s: float = 0.5
     check_header_stamps: bool = True
+    future_stamp_tolerance_s: float = 0.05
+    time_jump_tolerance_s: float = 0.5
     scan_topic: str = "scan"
     pointcloud_topic: str = ""
     odom_topic: str = "odom"
     goal_topic: str = "goal"
     cmd_topic: str = "cmd_vel"
     path_topic: str = "predicted_path"
+    tracks_topic: str = "tracked_obstacles"
     diagnostics_topic: str = "/diagnostics"
     world_frame: str = ""
     body_frame: str = ""
     command_frame: str = "world"
     pointcloud_z_min_m: float = -0.3
     pointcloud_z_max_m: float = 0.3
+    pointcloud_fov_deg: float = 360.0
+    pointcloud_range_max_m: float = math.inf
     sensor_x_m: float = 0.0
     sensor_y_m: float = 0.0
     sensor_yaw_rad: float = 0.0
@@ -348,6 +368,15 @@ def parse_parameters(values: Mapping[str, Any]) -> ParsedParameters:
         raise ParameterError("stale_timeout_s", f"parameter stale_timeout_s must be > 0, got {node.stale_timeout_s!r}")
     if node.log_throttle_s < 0:
         raise ParameterError("log_throttle_s", f"parameter log_throttle_s must be >= 0, got {node.log_throttle_s!r}")
+    for name in ("future_stamp_tolerance_s", "time_jump_tolerance_s"):
+        if getattr(node, name) < 0:
+            raise ParameterError(name, f"parameter {name} must be >= 0, got {getattr(node, name)!r}")
+    if not 0.0 < node.pointcloud_fov_deg <= 360.0:
+        raise ParameterError("pointcloud_fov_deg",
+                             f"parameter pointcloud_fov_deg must be in (0, 360], got {node.pointcloud_fov_deg!r}")
+    if not node.pointcloud_range_max_m > 0:
+        raise ParameterError("pointcloud_range_max_m",
+                             f"parameter pointcloud_range_max_m must be > 0, got {node.pointcloud_range_max_m!r}")
     if not 0.0 <= node.scan_max_nan_fraction <= 1.0:
         raise ParameterError("scan_max_nan_fraction",
                              f"parameter scan_max_nan_fraction must be in [0, 1], got {node.scan_max_nan_fraction!r}")

@@ -5,7 +5,9 @@
 
 Same topics, parameters and behaviour as the ROS 2 node (:mod:`pcmpc.ros.ros2_node`);
 every decision is made by :mod:`pcmpc.ros.loop` (parameters: :mod:`pcmpc.ros.params`,
-messages: :mod:`pcmpc.ros.messages`). Parameters are the node's private
+messages: :mod:`pcmpc.ros.messages`). Receipt and tick times are ``rospy.get_time()`` /
+``rospy.Time.now()``: ROS time (wall, or /clock with /use_sim_time), the clock of the
+header stamps. Parameters are the node's private
 ones (``~rate_hz``, ``~safety/distance_m``: nested names become ``safety.distance_m``),
 optionally on top of a ROS 2 style file given as ``~params_file``; they are read once at
 start-up, and an invalid one is logged (fatal) naming it and the node exits with status
@@ -22,7 +24,7 @@ import sys
 from typing import Sequence
 
 from .loop import ControlLoop, LogEntry, dispatch_logs, guarded_input
-from .messages import OutputTypes, publish_tick, zero_command
+from .messages import MarkerTypes, OutputTypes, TrackMarkers, publish_tick, zero_command
 from .params import ParameterError, flatten_parameters, load_params_file, parse_parameters
 
 __all__ = ["NODE_NAME", "main", "read_parameters"]
@@ -74,6 +76,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     cmd_pub = rospy.Publisher(p.cmd_topic, TwistStamped, queue_size=10)
     path_pub = rospy.Publisher(p.path_topic, Path, queue_size=10)
     diag_pub = rospy.Publisher(p.diagnostics_topic, DiagnosticArray, queue_size=10)
+    markers, markers_pub = None, None
+    if p.tracks_topic:
+        try:
+            from geometry_msgs.msg import Point
+            from visualization_msgs.msg import Marker, MarkerArray
+        except ImportError as exc:
+            rospy.logwarn(f"visualization_msgs is not importable ({exc}): no track markers on '{p.tracks_topic}' "
+                          f"(Debian: apt-get install python3-visualization-msgs)")
+        else:
+            markers = TrackMarkers(MarkerTypes(MarkerArray, Marker, Point))
+            markers_pub = rospy.Publisher(p.tracks_topic, MarkerArray, queue_size=10)
     big = 1 << 24  # receive buffer larger than a large cloud: no latency from partial reads
     subscriber_options = {
         "scan": (LaserScan, {"queue_size": 1, "buff_size": big, "tcp_nodelay": True}),
@@ -91,7 +104,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             now = rospy.Time.now()
             res = loop.tick(now.to_sec())
             log(res.logs)
-            publish_tick(res, now, types, rospy.get_name(), cmd_pub, path_pub, diag_pub)
+            publish_tick(res, now, types, rospy.get_name(), cmd_pub, path_pub, diag_pub, markers, markers_pub)
         except Exception as exc:  # noqa: BLE001 - keep ticking; the next tick hovers or recovers
             rospy.logerr(f"tick failed: {type(exc).__name__}: {exc}; sending zero velocity")
             loop.controller.reset()

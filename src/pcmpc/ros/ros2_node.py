@@ -6,8 +6,11 @@
 Subscribes sensor_msgs/LaserScan (``scan_topic``), sensor_msgs/PointCloud2
 (``pointcloud_topic``, off by default), nav_msgs/Odometry (``odom_topic``) and
 geometry_msgs/PoseStamped (``goal_topic``); publishes geometry_msgs/TwistStamped
-(``cmd_topic``), nav_msgs/Path (``path_topic``) and diagnostic_msgs/DiagnosticArray
-(``diagnostics_topic``) on a timer at ``rate_hz``. Every decision (conversion,
+(``cmd_topic``), nav_msgs/Path (``path_topic``), diagnostic_msgs/DiagnosticArray
+(``diagnostics_topic``) and visualization_msgs/MarkerArray (``tracks_topic``, when
+visualization_msgs is importable) on a timer at ``rate_hz``. Receipt and tick times are
+the node's ROS clock (``get_clock().now()``: wall time, or /clock with use_sim_time), the
+clock of the header stamps. Every decision (conversion,
 staleness, validation, the hover command) is made by :mod:`pcmpc.ros.loop`,
 :mod:`pcmpc.ros.params` and :mod:`pcmpc.ros.messages`.
 Parameters are read once at start-up; an invalid one is logged naming it and the node
@@ -20,7 +23,7 @@ import sys
 from typing import Any, Sequence
 
 from .loop import ControlLoop, LogEntry, TickResult, dispatch_logs, guarded_input
-from .messages import OutputTypes, publish_tick, zero_command
+from .messages import MarkerTypes, OutputTypes, TrackMarkers, publish_tick, zero_command
 from .params import ParameterError, parameter_specs, parse_parameters
 
 __all__ = ["NODE_NAME", "main", "make_node"]
@@ -72,6 +75,18 @@ def make_node(node_name: str = NODE_NAME, **node_kwargs: Any):
             self._cmd_pub = self.create_publisher(TwistStamped, p.cmd_topic, 10)
             self._path_pub = self.create_publisher(Path, p.path_topic, 10)
             self._diag_pub = self.create_publisher(DiagnosticArray, p.diagnostics_topic, 10)
+            self._markers, self._markers_pub = None, None
+            if p.tracks_topic:
+                try:
+                    from geometry_msgs.msg import Point
+                    from visualization_msgs.msg import Marker, MarkerArray
+                except ImportError as exc:
+                    self.get_logger().warning(
+                        f"visualization_msgs is not importable ({exc}): no track markers on '{p.tracks_topic}' "
+                        f"(pip install ros-visualization-msgs, or the [ros2] extra)")
+                else:
+                    self._markers = TrackMarkers(MarkerTypes(MarkerArray, Marker, Point))
+                    self._markers_pub = self.create_publisher(MarkerArray, p.tracks_topic, 10)
             self.create_timer(p.period_s, self._tick)
             self.get_logger().info(self.loop.startup_message())
 
@@ -88,7 +103,7 @@ def make_node(node_name: str = NODE_NAME, **node_kwargs: Any):
                 res: TickResult = self.loop.tick(now.nanoseconds * 1e-9)
                 self._log(res.logs)
                 publish_tick(res, now.to_msg(), self._types, self.get_fully_qualified_name(),
-                             self._cmd_pub, self._path_pub, self._diag_pub)
+                             self._cmd_pub, self._path_pub, self._diag_pub, self._markers, self._markers_pub)
             except Exception as exc:  # noqa: BLE001 - keep ticking; the next tick hovers or recovers
                 self.get_logger().error(f"tick failed: {type(exc).__name__}: {exc}; sending zero velocity")
                 self.loop.controller.reset()
