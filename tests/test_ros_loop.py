@@ -265,3 +265,138 @@ def test_warmup_leaves_a_reset_controller():
     loop = make_loop()
     assert loop.warmup() >= 0.0
     assert loop.controller.last_command_mps.tolist() == [0.0, 0.0, 0.0]
+
+
+# --- time: stamps, order, jumps, the field of view -------------------------------------------------
+
+
+def test_out_of_order_scan_is_dropped_with_one_warning():
+    loop = make_loop(log_throttle_s=1.0)
+    feed(loop, 100.0, goal_pos=(5.0, 0.0, 0.5))
+    logs = loop.on_scan(scan(99.9, ranges=np.full(360, np.inf, dtype=np.float32)), 100.1)  # 100 ms older
+    assert [e.level for e in logs] == ["warn"] and "out of order" in logs[0].message and "100 ms" in logs[0].message
+    assert loop.on_scan(scan(99.95, ranges=obstacle_ranges()), 100.12) == []  # throttled
+    res = loop.tick(100.15)
+    # The newer scan (stamped 100.0, with the obstacle) stays in use: 150 ms old at the tick.
+    assert not res.hover and res.diagnostic.values["latency_s"] == "0.1500"
+    assert float(res.diagnostic.values["nearest_point_m"]) == pytest.approx(1.2, abs=0.01)
+    assert res.diagnostic.values["out_of_order"] == "2" and loop.stats()["scan_out_of_order"] == 2
+    assert loop.time_jumps == 0
+
+
+def test_future_stamps_hover_beyond_the_tolerance_and_count_as_now_within_it():
+    loop = make_loop(future_stamp_tolerance_s=0.05)
+    feed(loop, 100.0, goal_pos=(5.0, 0.0, 0.5))
+    loop.on_scan(scan(100.2, ranges=obstacle_ranges()), 100.0)  # 200 ms ahead of the node clock
+    res = loop.tick(100.0)
+    assert res.hover and res.diagnostic.level == DIAG_STALE and "0.20 s in the future" in res.reason
+    assert res.logs and res.logs[0].level == "warn"
+    # The future message does not hold back the next ones (no "out of order" for them).
+    assert loop.on_scan(scan(100.01, ranges=obstacle_ranges()), 100.02) == []
+    loop.on_odometry(odom(100.03), 100.0)  # 30 ms ahead: within the tolerance, taken as now
+    res = loop.tick(100.0)
+    assert not res.hover and res.diagnostic.values["odom_age_s"] == "0.0000"
+
+
+def test_a_looped_bag_resets_once_and_waits_for_the_new_timeline():
+    loop = make_loop()
+    feed(loop, 100.0, goal_pos=(5.0, 0.0, 0.5))
+    assert not loop.tick(100.05).hover and np.any(loop.controller.last_command_mps != 0)
+    logs = loop.on_scan(scan(40.0, ranges=obstacle_ranges()), 100.1)  # stamps 60 s back, clock not
+    assert [e.level for e in logs] == ["warn"] and "time jump backwards (scan stamp went back 60.00 s" in logs[0].message
+    assert loop.controller.last_command_mps.tolist() == [0.0, 0.0, 0.0] and loop.time_jumps == 1
+    res = loop.tick(100.15)
+    assert res.hover and "waiting for odometry on 'odom' (after a time jump)" in res.reason
+    assert res.diagnostic.values["time_jumps"] == "1"
+    assert loop.on_odometry(odom(40.05), 100.2) == []  # the new timeline: no second jump
+    res = loop.tick(100.25)
+    assert res.hover and "header stamp is 60.20 s old" in res.reason and loop.time_jumps == 1
+
+
+def test_a_restarted_simulation_resets_and_commands_from_the_new_time():
+    loop = make_loop()
+    feed(loop, 100.0, goal_pos=(5.0, 0.0, 0.5))
+    first = loop.tick(100.05)
+    logs = feed(loop, 5.0)  # sim time restarted: node clock and stamps at 5 s
+    assert sum("time jump backwards (node clock went back 95.05 s" in e.message for e in logs) == 1
+    res = loop.tick(5.05)
+    assert not res.hover and loop.time_jumps == 1
+    # Planned from rest, as by a fresh node at t = 5 s (the first command was too).
+    fresh = make_loop()
+    feed(fresh, 5.0, goal_pos=(5.0, 0.0, 0.5))
+    np.testing.assert_array_equal(res.command_mps, fresh.tick(5.05).command_mps)
+    # Same geometry and ages as the first command (100.05 - 100 and 5.05 - 5 differ in the
+    # last bits only, and the solver may react to that in its last iterate: 1e-9).
+    np.testing.assert_allclose(first.command_mps, res.command_mps, atol=1e-9)
+    # A clock that goes back less than time_jump_tolerance_s (thread interleaving) is no jump.
+    loop.on_odometry(odom(5.06), 5.0)
+    assert loop.time_jumps == 1
+
+
+def test_without_header_stamps_the_receipt_time_is_the_measurement_time():
+    loop = make_loop(check_header_stamps=False)
+    loop.on_scan(scan(3.0, ranges=obstacle_ranges()), 100.0)  # a sensor clock unrelated to the node's
+    loop.on_odometry(odom(7.0, vel=(0.8, 0.0, 0.0)), 100.02)
+    loop.on_goal(goal(), 100.0)
+    res = loop.tick(100.05)
+    assert not res.hover
+    assert res.diagnostic.values["latency_s"] == "0.0500" and res.diagnostic.values["odom_age_s"] == "0.0300"
+
+
+def test_scan_gaps_and_bursts_warn():
+    loop = make_loop(log_throttle_s=0.0)
+    seen = []
+    for k in range(8):
+        seen += loop.on_scan(scan(100.0 + 0.05 * k), 100.0 + 0.05 * k)
+    assert seen == []
+    logs = loop.on_scan(scan(100.7), 100.7)  # 0.35 s after the last one: 7 usual intervals
+    assert len(logs) == 1 and "gap of 0.35 s (usual interval 0.050 s)" in logs[0].message
+    logs = [e for k in range(1, 4) for e in loop.on_scan(scan(100.7 + 0.001 * k), 100.7 + 0.001 * k)]
+    assert len(logs) == 1 and "burst of 3 messages" in logs[0].message
+
+
+def test_readings_carry_the_field_of_view():
+    # A 270-degree scan, 540 beams from -135 degrees.
+    loop = make_loop(pointcloud_topic="points", pointcloud_fov_deg=87.0, pointcloud_range_max_m=6.0)
+    inc = 1.5 * math.pi / 539
+    loop.on_scan(scan(100.0, ranges=np.full(540, np.inf, dtype=np.float32), n=540, angle_min=-0.75 * math.pi,
+                      inc=inc, angle_max=0.75 * math.pi), 100.0)
+    loop.on_pointcloud(cloud([[1.5, 0.1, 0.0], [1.5, -0.1, 0.0]], t=99.98), 100.0)
+    loop.on_odometry(odom(100.0), 100.0)
+    loop.on_goal(goal(), 100.0)
+    res = loop.tick(100.05)
+    assert not res.hover
+    sc, pc = loop.last_readings
+    assert sc.kind == "scan" and sc.scan is not None and not sc.full_circle
+    assert (sc.fov_min_rad, sc.fov_max_rad) == pytest.approx((-0.75 * math.pi, 0.75 * math.pi))
+    assert (sc.range_min_m, sc.range_max_m) == (0.1, 10.0) and sc.stamp_s == 100.0
+    assert pc.kind == "pointcloud" and pc.scan is None and pc.frame_id == "lidar"
+    assert (pc.fov_min_rad, pc.fov_max_rad) == pytest.approx(np.radians([-43.5, 43.5]))
+    assert pc.range_max_m == 6.0 and pc.points_m.shape == (2, 2)
+    # The cloud part is taken as measured at the older stamp (the cloud's).
+    assert res.diagnostic.values["latency_s"] == "0.0700"
+    full = make_loop()
+    full.on_scan(scan(100.0), 100.0)  # 360 beams of 1 degree: all the way round
+    full.on_odometry(odom(100.0), 100.0)
+    full.on_goal(goal(), 100.0)
+    full.tick(100.0)
+    assert full.last_readings[0].full_circle
+
+
+def test_a_1e5_point_cloud_is_used():
+    from types import SimpleNamespace as NS
+
+    from _ros_msgs import field, stamp
+
+    rng = np.random.default_rng(3)
+    xyz = np.column_stack([rng.uniform(2.0, 8.0, 100_000), rng.uniform(-4.0, 4.0, 100_000),
+                           np.zeros(100_000)]).astype("<f4")
+    msg = NS(header=NS(stamp=stamp(100.0), frame_id="lidar"), height=1, width=100_000,
+             fields=[field("x", 0, 7), field("y", 4, 7), field("z", 8, 7)], is_bigendian=False, point_step=12,
+             row_step=1_200_000, data=xyz.tobytes(), is_dense=True)
+    loop = make_loop(scan_topic="", pointcloud_topic="points")
+    assert loop.on_pointcloud(msg, 100.0) == []
+    loop.on_odometry(odom(100.0), 100.0)
+    loop.on_goal(goal(), 100.0)
+    res = loop.tick(100.05)
+    assert not res.hover and res.diagnostic.values["cloud_points"] == "100000"
