@@ -13,13 +13,23 @@ standard library and numpy at module level (pcmpc is imported where it is needed
 
 The record: ``cmd`` rows [driver time, phase, x, y, z, frame_id, header stamp],
 ``diag`` rows [driver time, phase, level, message, values, header stamp], ``path`` rows
-[driver time, phase, frame_id, first three positions, number of poses], ``phases`` rows
-[name, driver time, node clock at the start]; then ready_s, node_alive_at_end,
-node_exit, bad_exit, bad_output, node_log (and node_died_in if the node died).
+[driver time, phase, frame_id, first three positions, number of poses, header stamp],
+``markers`` rows [driver time, phase, number of markers], ``phases`` rows [name, driver
+time, node clock at the start]; then ready_s, node_alive_at_end, node_exit, bad_exit,
+bad_output, node_log, slow_received (messages the slow subscriber got) and
+node_died_in if the node died.
+
+Faults (after the garbage phases): sparse and dropped scans, bursts of scans, out-of-order
+and future stamps, a clock jump backwards (every stamp 30 s back), a NaN burst, a
+10^5-point cloud; a slow subscriber of every output (tests/_ros_slow_subscriber.py) runs
+from the start. A source of a phase returns a message, a list of messages (a burst) or
+None (nothing this period).
 """
 
 from __future__ import annotations
 
+import itertools
+import json
 import math
 import os
 import re
@@ -38,6 +48,16 @@ REPO = Path(__file__).resolve().parents[1]
 
 #: the driver publishes every input at this period (20 Hz, twice the node's rate)
 PUBLISH_PERIOD_S = 0.05
+#: points of the big-cloud phase
+BIG_CLOUD_POINTS = 100_000
+#: how far back every stamp jumps in the clock-jump phase (s)
+CLOCK_JUMP_S = 30.0
+
+
+def every(k: int, make: Callable[[], Any]) -> Callable[[], Any]:
+    """A source that gives ``make()`` every k-th publish period and None between."""
+    counter = itertools.count()
+    return lambda: make() if next(counter) % k == 0 else None
 
 
 def rot_z(yaw):
@@ -124,8 +144,17 @@ class Scenario:
                                           np.full(self.post_points, self.post_z_m)]))
         return np.concatenate(parts).astype(np.float32)
 
-    def reference_command(self, obstacle: bool) -> np.ndarray:
-        """What the core controller commands from rest for the same inputs (world)."""
+    def big_cloud_xyz(self) -> np.ndarray:
+        """float32 (BIG_CLOUD_POINTS, 3): points in the z band behind the vehicle (body x
+        in [-8, -2] m), seeded: a load on conversion and reduction that blocks nothing."""
+        rng = np.random.default_rng(12)
+        n = BIG_CLOUD_POINTS
+        return np.column_stack([rng.uniform(-8.0, -2.0, n), rng.uniform(-5.0, 5.0, n),
+                                np.full(n, self.post_z_m)]).astype(np.float32)
+
+    def reference_command(self, obstacle: bool, latency_s: float = 0.0, odom_age_s: float = 0.0) -> np.ndarray:
+        """What the core controller commands from rest for the same inputs (world), with the
+        cloud measured ``latency_s`` and the odometry ``odom_age_s`` before the command."""
         from pcmpc import BackupController, LaserScan
 
         scan = LaserScan(ranges_m=self.scan_ranges(obstacle).astype(float), angle_min_rad=self.angle_min_rad,
@@ -134,7 +163,8 @@ class Scenario:
         c = c[np.isfinite(c).all(axis=1) & (np.abs(c[:, 2]) <= 0.3)][:, :2]
         points = np.concatenate([scan.to_points(), c])
         cmd = BackupController().step(rot_z(self.yaw_rad) @ self.v_body, self.goal_world(), points,
-                                      position_m=self.position, yaw_rad=self.yaw_rad)
+                                      position_m=self.position, yaw_rad=self.yaw_rad, stamp_s=-latency_s,
+                                      odometry_stamp_s=-odom_age_s, now_s=0.0)
         return np.asarray(cmd.velocity_mps)
 
     def params_yaml(self, safety_distance_m: float) -> str:
@@ -185,7 +215,7 @@ class Driver:
         self.scn, self.types = scn, types
         self._stamp, self._stamp_s, self._clock_s = stamp, stamp_s, clock_s
         self.t0 = time.monotonic()
-        self.rec: dict[str, Any] = {"cmd": [], "diag": [], "path": [], "phases": []}
+        self.rec: dict[str, Any] = {"cmd": [], "diag": [], "path": [], "markers": [], "phases": []}
         self.phase = "start"
 
     def now_rel(self) -> float:
@@ -206,14 +236,17 @@ class Driver:
     def on_path(self, m) -> None:
         self.rec["path"].append([self.now_rel(), self.phase, m.header.frame_id,
                                  [[p.pose.position.x, p.pose.position.y, p.pose.position.z] for p in m.poses[:3]],
-                                 len(m.poses)])
+                                 len(m.poses), self._stamp_s(m.header.stamp)])
+
+    def on_markers(self, m) -> None:
+        self.rec["markers"].append([self.now_rel(), self.phase, len(m.markers)])
 
     # -- messages --------------------------------------------------------------------------
 
-    def scan_msg(self, ranges, increment=None, n_expected=None):
+    def scan_msg(self, ranges, increment=None, n_expected=None, stamp_offset_s=0.0):
         s = self.scn
         m = self.types.LaserScan()
-        m.header.stamp = self._stamp(0.0)
+        m.header.stamp = self._stamp(stamp_offset_s)
         m.header.frame_id = "laser"
         n = len(ranges) if n_expected is None else n_expected
         m.angle_min = s.angle_min_rad
@@ -223,10 +256,10 @@ class Driver:
         m.ranges = [float(x) for x in ranges]
         return m
 
-    def cloud_msg(self, xyz):
+    def cloud_msg(self, xyz, stamp_offset_s=0.0):
         point_field = self.types.PointField
         m = self.types.PointCloud2()
-        m.header.stamp = self._stamp(0.0)
+        m.header.stamp = self._stamp(stamp_offset_s)
         m.header.frame_id = "laser"
         m.height, m.width = 1, len(xyz)
         m.fields = [point_field(name=n, offset=4 * i, datatype=point_field.FLOAT32, count=1)
@@ -266,14 +299,19 @@ class Driver:
         good_cloud = lambda: self.cloud_msg(s.cloud_xyz(True))  # noqa: E731
         free_cloud = lambda: self.cloud_msg(s.cloud_xyz(False))  # noqa: E731
         good = {"scan": good_scan, "cloud": good_cloud, "odom": self.odom_msg}
+        nan_scan = lambda: self.scan_msg(np.full(s.n_beams, np.nan))  # noqa: E731
+        back = -CLOCK_JUMP_S
+        big = s.big_cloud_xyz()
         return [
             ("waiting", 0.6, {"goal": False}),
             ("obstacle", 1.5, good),
             ("odom_stopped", 1.5, {"scan": good_scan, "cloud": good_cloud}),
-            ("odom_old_stamps", 1.0, {"scan": good_scan, "cloud": good_cloud, "odom": lambda: self.odom_msg(-2.0)}),
+            # 3 s back after the 1.5 s pause: a time jump backwards (> time_jump_tolerance_s
+            # before the last odometry), then stale by its stamp.
+            ("odom_old_stamps", 1.0, {"scan": good_scan, "cloud": good_cloud, "odom": lambda: self.odom_msg(-3.0)}),
             # Free inputs first with old-stamped odometry (still hovering), so that the first
             # command of "free" is computed from rest on free-space data only.
-            ("free_prep", 0.4, {"scan": free_scan, "cloud": free_cloud, "odom": lambda: self.odom_msg(-2.0)}),
+            ("free_prep", 0.4, {"scan": free_scan, "cloud": free_cloud, "odom": lambda: self.odom_msg(-3.0)}),
             ("free", 1.5, {"scan": free_scan, "cloud": free_cloud, "odom": self.odom_msg}),
             ("nan_scan", 0.8, {**good, "scan": lambda: self.scan_msg(np.full(s.n_beams, np.nan))}),
             ("recover1", 0.8, good),
@@ -285,6 +323,21 @@ class Driver:
             ("nan_odom", 0.8, {**good, "odom": lambda: self.odom_msg(nan=True)}),
             ("empty_cloud", 0.8, {**good, "cloud": lambda: self.cloud_msg(np.zeros((0, 3)))}),
             ("recover2", 1.0, good),
+            # Faults (issue 15): each gives the documented command and a throttled warning.
+            ("sparse_scans", 1.0, {**good, "scan": every(4, good_scan)}),  # 3 of 4 scans dropped
+            ("scan_dropout", 1.0, {**good, "scan": None}),
+            ("bursty_scans", 1.0, {**good, "scan": every(5, lambda: [good_scan() for _ in range(5)])}),
+            ("out_of_order", 1.0, {**good, "scan": lambda: [good_scan(), self.scan_msg(s.scan_ranges(True),
+                                                                                        stamp_offset_s=-0.1)]}),
+            ("future_stamps", 1.0, {**good, "scan": lambda: self.scan_msg(s.scan_ranges(True), stamp_offset_s=1.0)}),
+            ("recover3", 0.8, good),
+            ("clock_jump", 1.0, {"scan": lambda: self.scan_msg(s.scan_ranges(True), stamp_offset_s=back),
+                                 "cloud": lambda: self.cloud_msg(s.cloud_xyz(True), stamp_offset_s=back),
+                                 "odom": lambda: self.odom_msg(back)}),
+            ("recover4", 1.0, good),
+            ("nan_burst", 0.8, {**good, "scan": lambda: [nan_scan() for _ in range(3)]}),
+            ("recover5", 0.8, good),
+            ("big_cloud", 1.2, {**good, "cloud": lambda: self.cloud_msg(big)}),
         ]
 
     def wait_ready(self, wait: Callable[[], None], alive: Callable[[], bool], timeout_s: float = 40.0) -> bool:
@@ -309,13 +362,14 @@ class Driver:
                 if time.monotonic() >= next_pub:
                     next_pub = time.monotonic() + PUBLISH_PERIOD_S
                     for pub, make in makers:
-                        if make is not None:
-                            pub.publish(make())
+                        msgs = make() if make is not None else None
+                        for msg in (msgs if isinstance(msgs, list) else [] if msgs is None else [msgs]):
+                            pub.publish(msg)
                 wait()
                 if not alive():
                     self.rec["node_died_in"] = name
                     break
-
+        self.rec["phases"].append(["end", self.now_rel(), self._clock_s()])  # closes the last phase
     def stop_node(self, proc: subprocess.Popen, signal_number: int, timeout_s: float) -> None:
         """Record whether the node survived, stop it with ``signal_number``, record its exit."""
         self.rec["node_alive_at_end"] = proc.poll() is None
@@ -325,6 +379,21 @@ class Driver:
         except subprocess.TimeoutExpired:
             proc.kill()
             self.rec["node_exit"] = "killed"
+
+    def start_slow_subscriber(self, python: str, middleware: str, out_dir: Path, env=None) -> subprocess.Popen:
+        """tests/_ros_slow_subscriber.py as a child (in the driver's namespace / master)."""
+        self._slow_out = Path(out_dir) / "slow.json"
+        return subprocess.Popen([python, str(REPO / "tests" / "_ros_slow_subscriber.py"), middleware,
+                                 str(self._slow_out)], stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT, env=env)
+
+    def stop_slow_subscriber(self, proc: subprocess.Popen, signal_number: int) -> None:
+        proc.send_signal(signal_number)
+        try:
+            proc.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+        path = getattr(self, "_slow_out", None)
+        self.rec["slow_received"] = json.loads(path.read_text())["received"] if path and path.exists() else 0
 
     def record_bad_start(self, bad: subprocess.CompletedProcess) -> None:
         self.rec["bad_exit"] = bad.returncode
@@ -353,6 +422,21 @@ def diags(rec, name, settle_s):
     """Diagnostics (level, message, values) stamped in phase ``name`` after ``settle_s``."""
     lo, hi = _window(rec, name, settle_s)
     return [d[2:5] for d in rec["diag"] if lo <= d[5] < hi]
+
+
+def first_moving(rec, name):
+    """(command (3,), its diagnostic's values, the tick's stamp) of the first non-zero
+    command of a phase: the node computed it from rest (it hovered before). The
+    diagnostic of the same tick has the same header stamp."""
+    lo, hi = _window(rec, name, 0.0)
+    row = next(r for r in rec["cmd"] if lo <= r[6] < hi and any(r[2:5]))
+    values = next(d[4] for d in rec["diag"] if d[5] == row[6])
+    return np.array(row[2:5]), values, row[6]
+
+
+def ages(values) -> tuple[float, float]:
+    """(latency_s, odom_age_s) a diagnostic reports (0.1 ms resolution)."""
+    return float(values["latency_s"]), float(values["odom_age_s"])
 
 
 def zero_commands(rec, name, settle_s, at_least):
@@ -388,12 +472,16 @@ def obstacle_ahead_slows_and_turns(rec, scn) -> np.ndarray:
     c = cmds(rec, "obstacle", 0.0)
     moving = c[np.linalg.norm(c, axis=1) > 0]
     assert len(moving) >= 8, c
-    first = moving[0]  # computed from rest (the node reset during the hover before)
-    ref_obstacle, ref_free = scn.reference_command(True), scn.reference_command(False)
-    # Same deterministic solver on the same numbers (float32 ranges and cloud as sent):
-    # the outputs differ only if the solves stop at different iterates, each within
-    # tol / mu of the optimum (solver.tolerance 1e-2, mu >= 2 lambda_min(Q_u) = 2):
-    # 2 x 5e-3 = 1e-2 m/s; 2e-2 leaves a factor 2 for the penalty outer loop.
+    first, values, _ = first_moving(rec, "obstacle")  # computed from rest (the node reset during the hover before)
+    latency, odom_age = ages(values)
+    assert 0.0 <= latency < 0.5 and 0.0 <= odom_age < 0.5, values  # loopback: a tick and a delivery at most
+    ref_obstacle = scn.reference_command(True, latency, odom_age)
+    ref_free = scn.reference_command(False, latency, odom_age)
+    # Same deterministic solver on the same numbers (float32 ranges and cloud as sent, the
+    # same measurement ages to 0.1 ms): the outputs differ only if the solves stop at
+    # different iterates, each within tol / mu of the optimum (solver.tolerance 1e-2,
+    # mu >= 2 lambda_min(Q_u) = 2): 2 x 5e-3 = 1e-2 m/s; 2e-2 leaves a factor 2 for the
+    # penalty outer loop.
     np.testing.assert_allclose(first, ref_obstacle, atol=2e-2)
     body = rot_z(scn.yaw_rad).T @ first
     body_free = rot_z(scn.yaw_rad).T @ ref_free
@@ -408,13 +496,18 @@ def obstacle_ahead_slows_and_turns(rec, scn) -> np.ndarray:
 
 
 def predicted_path_is_in_the_world_frame(rec, scn):
-    paths = [p for p in rec["path"] if p[1] == "obstacle" and p[4] > 0]
-    assert paths
-    frame, first3, n = paths[-1][2], np.array(paths[-1][3]), paths[-1][4]
+    from pcmpc.config import ModelConfig
+    from pcmpc.model import propagate
+
+    _, values, stamp = first_moving(rec, "obstacle")
+    path = next(p for p in rec["path"] if p[5] == stamp)  # the path of that tick
+    frame, first3, n = path[2], np.array(path[3]), path[4]
     assert frame == "odom" and n == 21  # N + 1 poses (horizon_steps 20)
     np.testing.assert_allclose(first3[0], scn.position, atol=1e-9)  # row 0 = the vehicle
-    # p_1 = p_0 + T_s v_0 with v_0 = R(yaw) v_body: the path starts along the heading.
-    np.testing.assert_allclose(first3[1], scn.position + 0.1 * rot_z(scn.yaw_rad) @ scn.v_body, atol=1e-9)
+    # p_1 = p_0 + T_s v_0, v_0 = R(yaw) v_body propagated over the odometry's age with the
+    # held input (zero: the node had reset while hovering): along the heading, a bit slower.
+    _, v0 = propagate(ModelConfig(), np.zeros(3), rot_z(scn.yaw_rad) @ scn.v_body, np.zeros(3), ages(values)[1])
+    np.testing.assert_allclose(first3[1], scn.position + 0.1 * v0, atol=2e-5)  # 0.1 ms of age: 2e-5 m
 
 
 def stale_odometry_gives_zero_velocity(rec, scn):
@@ -429,7 +522,8 @@ def free_space_goes_straight_to_the_goal(rec, scn):
     assert len(moving) >= 8
     # The out-of-band grid (outside the z band) must be ignored: the command equals the
     # free-space reference (tolerance as for the obstacle).
-    np.testing.assert_allclose(moving[0], scn.reference_command(False), atol=2e-2)
+    first, values, _ = first_moving(rec, "free")
+    np.testing.assert_allclose(first, scn.reference_command(False, *ages(values)), atol=2e-2)
 
 
 def garbage_gives_zero_velocity_and_a_clear_log(rec, scn, phase, words):
@@ -459,3 +553,108 @@ def diagnostics_say(rec, phase, settle_s, pattern, level=None):
     has ``level``); there is at least one."""
     d = diags(rec, phase, settle_s)
     assert d and all((level is None or x[0] == level) and re.search(pattern, x[1]) for x in d), d[:2]
+
+
+# --- faults (issue 15): the node keeps its rate, each fault its documented command and warning ---
+
+FAULT_PHASES = ("sparse_scans", "scan_dropout", "bursty_scans", "out_of_order", "future_stamps", "recover3",
+                "clock_jump", "recover4", "nan_burst", "recover5", "big_cloud")
+
+
+def keeps_its_rate_in(rec, scn, phase):
+    """Commands in the phase (by header stamp): at least 70 % of rate x duration, and no
+    gap between two of them over 3 periods (a missed tick or two on a loaded machine;
+    a blocked node misses many)."""
+    lo, hi = _window(rec, phase, 0.0)
+    t = np.array(sorted(r[6] for r in rec["cmd"] if lo <= r[6] < hi))
+    assert len(t) >= 0.7 * (hi - lo) * scn.rate_hz, (phase, len(t), hi - lo)
+    assert np.max(np.diff(t)) < 3.0 / scn.rate_hz, (phase, np.max(np.diff(t)))
+
+
+def moving_commands(rec, scn, phase, at_least=4):
+    c = cmds(rec, phase, scn.settle_s)
+    assert len(c) >= at_least and np.all(np.linalg.norm(c, axis=1) > 0.05), (phase, c)
+
+
+def log_has(rec, *words):
+    for w in words:
+        assert w in rec["node_log"], (w, rec["node_log"][-3000:])
+
+
+def sparse_scans_keep_commanding(rec, scn):
+    # 1 scan in 4 (every 0.2 s < stale_timeout_s): the newest is used, its age compensated.
+    moving_commands(rec, scn, "sparse_scans")
+    lat = [float(d[2]["latency_s"]) for d in diags(rec, "sparse_scans", scn.settle_s) if "latency_s" in d[2]]
+    assert lat and max(lat) > 0.1, lat  # older scans than usual were used, and said so
+    log_has(rec, "scan on '/scan': gap of")
+
+
+def scan_dropout_hovers(rec, scn):
+    zero_commands(rec, "scan_dropout", scn.stale_s + scn.settle_s, at_least=3)
+    log_has(rec, "hovering: no scan for")
+
+
+def bursts_keep_commanding(rec, scn):
+    moving_commands(rec, scn, "bursty_scans")
+    log_has(rec, "burst of 3 messages")
+
+
+def bursts_are_absorbed_by_the_queue(rec, scn):
+    """ROS 1: the scan subscriber's queue_size 1 keeps only the newest of a burst, so the
+    node sees evenly spaced scans 0.25 s apart (and warns of the gaps), and commands."""
+    moving_commands(rec, scn, "bursty_scans")
+    lo, hi = _window(rec, "bursty_scans", scn.settle_s)
+    lat = [float(d[4]["latency_s"]) for d in rec["diag"] if lo <= d[5] < hi and "latency_s" in d[4]]
+    assert lat and max(lat) > 0.1, lat  # the newest scan of the last burst, up to 0.25 s old
+
+
+def out_of_order_scans_are_dropped(rec, scn):
+    moving_commands(rec, scn, "out_of_order")
+    d = diags(rec, "out_of_order", scn.settle_s)
+    assert d and int(d[-1][2]["out_of_order"]) >= 5, d[-1:]
+    log_has(rec, "scan on '/scan' out of order: stamped 100 ms before the previous one; dropped")
+
+
+def future_stamps_hover(rec, scn):
+    zero_commands(rec, "future_stamps", scn.settle_s, at_least=3)
+    diagnostics_say(rec, "future_stamps", scn.settle_s, r"scan header stamp is (0\.9|1\.0)\d s in the future", level=3)
+    log_has(rec, "in the future (future_stamp_tolerance_s")
+
+
+def clock_jump_resets_once_and_hovers(rec, scn):
+    zero_commands(rec, "clock_jump", scn.settle_s, at_least=3)
+    before = int(diags(rec, "recover3", 0.0)[-1][2]["time_jumps"])
+    d = diags(rec, "clock_jump", scn.settle_s)
+    assert d and all(int(x[2]["time_jumps"]) == before + 1 for x in d), d[:2]  # one jump, detected once
+    # The stamps went back twice in the run: odometry 1.5 s back in odom_old_stamps, and
+    # everything 30 s back here; one warning each.
+    assert before == 1 and int(rec["diag"][-1][4]["time_jumps"]) == 2
+    assert rec["node_log"].count("time jump backwards") == 2, rec["node_log"][-3000:]
+    diagnostics_say(rec, "clock_jump", scn.settle_s, r"header stamp is 3\d\.\d\d s old", level=3)
+
+
+def nan_burst_hovers_with_throttled_errors(rec, scn):
+    garbage_gives_zero_velocity_and_a_clear_log(rec, scn, "nan_burst", ["scan on '/scan' refused", "NaN"])
+    # 5 phases refuse scans (4 x 0.8 s of one bad scan per period, 0.8 s of three): 112
+    # refused scans. Throttled at log_throttle_s 0.2 s plus the first of each phase: <= 30.
+    assert rec["node_log"].count("scan on '/scan' refused") <= 30
+
+
+def big_cloud_is_used(rec, scn):
+    moving_commands(rec, scn, "big_cloud")
+    d = diags(rec, "big_cloud", scn.settle_s)
+    assert d and all(int(x[2].get("cloud_points", 0)) >= BIG_CLOUD_POINTS for x in d), [x[2].get("cloud_points")
+                                                                                       for x in d]
+
+
+def slow_subscriber_does_not_slow_the_node(rec, scn):
+    # It got messages (it was connected) but far fewer than were sent: it fell behind,
+    # while the rate checks above held for the same run.
+    sent = len(rec["cmd"]) + len(rec["diag"])
+    assert 2 <= rec["slow_received"] < 0.5 * sent, (rec["slow_received"], sent)
+
+
+def markers_published_every_tick(rec, scn):
+    # No tracks until the perception layer lands: an empty MarkerArray per tick.
+    assert len(rec["markers"]) >= 0.7 * len(rec["cmd"]), (len(rec["markers"]), len(rec["cmd"]))
+    assert all(m[2] == 0 for m in rec["markers"])

@@ -57,6 +57,7 @@ def _driver(out_path: str, log_dir: str) -> int:  # pragma: no cover - subproces
     from geometry_msgs.msg import PoseStamped, TwistStamped
     from nav_msgs.msg import Odometry, Path as PathMsg
     from sensor_msgs.msg import LaserScan, PointCloud2, PointField
+    from visualization_msgs.msg import MarkerArray
 
     env = dict(os.environ)
     node_log = open(Path(log_dir) / "node.log", "w")
@@ -70,6 +71,8 @@ def _driver(out_path: str, log_dir: str) -> int:  # pragma: no cover - subproces
     rospy.Subscriber("/cmd_vel", TwistStamped, d.on_cmd, queue_size=50)
     rospy.Subscriber("/diagnostics", DiagnosticArray, d.on_diag, queue_size=50)
     rospy.Subscriber("/predicted_path", PathMsg, d.on_path, queue_size=50)
+    rospy.Subscriber("/tracked_obstacles", MarkerArray, d.on_markers, queue_size=50)
+    slow = d.start_slow_subscriber(sys.executable, "ros1", Path(log_dir), env=env)
     pubs = SimpleNamespace(scan=rospy.Publisher("/scan", LaserScan, queue_size=5),
                            cloud=rospy.Publisher("/points", PointCloud2, queue_size=5),
                            odom=rospy.Publisher("/odom", Odometry, queue_size=5),
@@ -84,6 +87,7 @@ def _driver(out_path: str, log_dir: str) -> int:  # pragma: no cover - subproces
     if ready:
         d.run_phases(pubs, sleep, alive)
     d.stop_node(proc, signal.SIGINT, timeout_s=15)
+    d.stop_slow_subscriber(slow, signal.SIGINT)
     node_log.close()
     d.record_bad_start(subprocess.run([sys.executable, "-m", "pcmpc.ros.ros1_node", "__name:=pcmpc_bad",
                                        "_safety/distance_m:=-0.5"], capture_output=True, text=True, timeout=60,
@@ -221,7 +225,7 @@ def test_stale_odometry_gives_zero_velocity(run):
 
 def test_old_header_stamps_give_zero_velocity(run):
     checks.zero_commands(run, "odom_old_stamps", S.settle_s, at_least=5)
-    assert "odometry header stamp is 2.0" in run["node_log"]
+    assert "odometry header stamp is 3.0" in run["node_log"]
 
 
 def test_free_space_goes_straight_to_the_goal(run):
@@ -235,6 +239,26 @@ def test_garbage_gives_zero_velocity_and_a_clear_log(run, phase, words):
 
 @pytest.mark.parametrize("phase", ["recover1", "recover2"])
 def test_recovers_after_garbage(run, phase):
+    checks.recovers_after_garbage(run, S, phase)
+
+
+@pytest.mark.parametrize("phase", checks.FAULT_PHASES)
+def test_keeps_its_rate_under_faults(run, phase):
+    checks.keeps_its_rate_in(run, S, phase)
+
+
+@pytest.mark.parametrize("check", [
+    checks.sparse_scans_keep_commanding, checks.scan_dropout_hovers, checks.bursts_are_absorbed_by_the_queue,
+    checks.out_of_order_scans_are_dropped, checks.future_stamps_hover, checks.clock_jump_resets_once_and_hovers,
+    checks.nan_burst_hovers_with_throttled_errors, checks.big_cloud_is_used,
+    checks.slow_subscriber_does_not_slow_the_node, checks.markers_published_every_tick,
+], ids=lambda f: f.__name__)
+def test_fault(run, check):
+    check(run, S)
+
+
+@pytest.mark.parametrize("phase", ["recover3", "recover4", "recover5"])
+def test_recovers_after_faults(run, phase):
     checks.recovers_after_garbage(run, S, phase)
 
 

@@ -66,8 +66,10 @@ def _driver(out_path: str, params_path: str, bad_params_path: str, log_dir: str)
     from nav_msgs.msg import Odometry, Path as PathMsg
     from rclpy.qos import qos_profile_sensor_data
     from sensor_msgs.msg import LaserScan, PointCloud2, PointField
+    from visualization_msgs.msg import MarkerArray
 
     node_log = open(Path(log_dir) / "node.log", "w")
+    slow_env = {**os.environ, "ROS_LOG_DIR": str(Path(log_dir) / "slow_log")}
     proc = subprocess.Popen([PYTHON, "-m", "pcmpc.ros.ros2_node", "--ros-args", "--params-file", params_path],
                             stdout=node_log, stderr=subprocess.STDOUT, cwd=REPO)
     rclpy.init()
@@ -84,6 +86,8 @@ def _driver(out_path: str, params_path: str, bad_params_path: str, log_dir: str)
     drv.create_subscription(TwistStamped, "/cmd_vel", d.on_cmd, 50)
     drv.create_subscription(DiagnosticArray, "/diagnostics", d.on_diag, 50)
     drv.create_subscription(PathMsg, "/predicted_path", d.on_path, 50)
+    drv.create_subscription(MarkerArray, "/tracked_obstacles", d.on_markers, 50)
+    slow = d.start_slow_subscriber(PYTHON, "ros2", Path(log_dir), env=slow_env)
     pubs = SimpleNamespace(scan=drv.create_publisher(LaserScan, "/scan", qos_profile_sensor_data),
                            cloud=drv.create_publisher(PointCloud2, "/points", qos_profile_sensor_data),
                            odom=drv.create_publisher(Odometry, "/odom", 10),
@@ -92,6 +96,7 @@ def _driver(out_path: str, params_path: str, bad_params_path: str, log_dir: str)
     if d.wait_ready(lambda: rclpy.spin_once(drv, timeout_sec=0.05), alive):
         d.run_phases(pubs, lambda: rclpy.spin_once(drv, timeout_sec=0.01), alive)
     d.stop_node(proc, 2, timeout_s=10)  # SIGINT: rclpy shuts down cleanly
+    d.stop_slow_subscriber(slow, 2)
     drv.destroy_node()
     rclpy.shutdown()
     node_log.close()
@@ -195,9 +200,9 @@ def test_stale_odometry_gives_zero_velocity(run):
 def test_old_header_stamps_give_zero_velocity(run):
     # 1 s phase at 10 Hz minus the settling time: >= 3 ticks even on a loaded machine.
     checks.zero_commands(run, "odom_old_stamps", S.settle_s, at_least=3)
-    # The stamps are 2 s old when published; the age seen at a tick adds the delivery and
-    # tick delay (up to a few hundred ms under load), so match 2.xx, not 2.0x.
-    checks.diagnostics_say(run, "odom_old_stamps", S.settle_s, r"header stamp is 2\.\d\d s")
+    # The stamps are 3 s old when published; the age seen at a tick adds the delivery and
+    # tick delay (up to a few hundred ms under load), so match 3.xx, not 3.0x.
+    checks.diagnostics_say(run, "odom_old_stamps", S.settle_s, r"header stamp is 3\.\d\d s")
 
 
 def test_free_space_goes_straight_to_the_goal(run):
@@ -211,6 +216,26 @@ def test_garbage_gives_zero_velocity_and_a_clear_log(run, phase, words):
 
 @pytest.mark.parametrize("phase", ["recover1", "recover2"])
 def test_recovers_after_garbage(run, phase):
+    checks.recovers_after_garbage(run, S, phase)
+
+
+@pytest.mark.parametrize("phase", checks.FAULT_PHASES)
+def test_keeps_its_rate_under_faults(run, phase):
+    checks.keeps_its_rate_in(run, S, phase)
+
+
+@pytest.mark.parametrize("check", [
+    checks.sparse_scans_keep_commanding, checks.scan_dropout_hovers, checks.bursts_keep_commanding,
+    checks.out_of_order_scans_are_dropped, checks.future_stamps_hover, checks.clock_jump_resets_once_and_hovers,
+    checks.nan_burst_hovers_with_throttled_errors, checks.big_cloud_is_used,
+    checks.slow_subscriber_does_not_slow_the_node, checks.markers_published_every_tick,
+], ids=lambda f: f.__name__)
+def test_fault(run, check):
+    check(run, S)
+
+
+@pytest.mark.parametrize("phase", ["recover3", "recover4", "recover5"])
+def test_recovers_after_faults(run, phase):
     checks.recovers_after_garbage(run, S, phase)
 
 
