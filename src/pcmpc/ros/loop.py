@@ -117,9 +117,10 @@ class ArrivalMonitor:
     """Gaps and bursts in one stream's receipt times, against its usual interval (the
     median of the last ``window`` intervals, once ``min_intervals`` are known).
 
-    ``add(t)`` returns a note for a gap (an interval > ``gap_factor`` x usual: messages
-    dropped) or a burst (``burst_count`` messages each < ``burst_factor`` x usual after
-    the previous: queued messages delivered at once), else None."""
+    ``add(t)`` returns (kind, note) for a gap (kind 'gap': an interval > ``gap_factor`` x
+    usual: messages dropped) or a burst ('burst': ``burst_count`` messages each <
+    ``burst_factor`` x usual after the previous: queued messages delivered at once), else
+    None."""
 
     def __init__(self, window: int = 20, min_intervals: int = 5, gap_factor: float = 3.0,
                  burst_factor: float = 0.25, burst_count: int = 3):
@@ -132,18 +133,18 @@ class ArrivalMonitor:
         self._last: float | None = None
         self._fast = 0
 
-    def add(self, t: float) -> str | None:
+    def add(self, t: float) -> tuple[str, str] | None:
         note = None
         if self._last is not None:
             dt = t - self._last
             if len(self._intervals) >= self.min_intervals:
                 usual = float(np.median(self._intervals))
                 if usual > 0.0 and dt > self.gap_factor * usual:
-                    note = f"gap of {dt:.2f} s (usual interval {usual:.3f} s): messages dropped?"
+                    note = "gap", f"gap of {dt:.2f} s (usual interval {usual:.3f} s): messages dropped?"
                 self._fast = self._fast + 1 if dt < self.burst_factor * usual else 0
                 if self._fast == self.burst_count - 1:
-                    note = (f"burst of {self.burst_count} messages within {self.burst_factor:g} x the usual "
-                            f"interval ({usual:.3f} s): the newest is used")
+                    note = "burst", (f"burst of {self.burst_count} messages within {self.burst_factor:g} x the "
+                                     f"usual interval ({usual:.3f} s): the newest is used")
             self._intervals.append(dt)
         self._last = t
         return note
@@ -354,8 +355,8 @@ class ControlLoop:
                 if stamp_s <= now_s + self.params.future_stamp_tolerance_s:
                     slot.last_stamp_s = stamp_s  # a stamp from the future must not hold back the next ones
                 note = slot.monitor.add(float(now_s))
-                if note is not None and self.throttle.allow(f"{key}.arrival", now_s):
-                    logs.append(LogEntry("warn", f"{label} on '{topic}': {note}"))
+                if note is not None and self.throttle.allow(f"{key}.{note[0]}", now_s):
+                    logs.append(LogEntry("warn", f"{label} on '{topic}': {note[1]}"))
             if callable(value):
                 value = value(stamp_s)
             slot.receipt_s = float(now_s)
