@@ -201,7 +201,8 @@ def test_scan_and_cloud_together():
     loop.on_pointcloud(cloud(post), 100.0)
     res = loop.tick(100.0)
     ref = BackupController().step([0.8, 0, 0], [5.0, 2.0, 0.5], np.array(post, dtype=np.float32)[:2, :2].astype(float),
-                                  position_m=[1.0, 2.0, 0.5], yaw_rad=0.0)
+                                  position_m=[1.0, 2.0, 0.5], yaw_rad=0.0, stamp_s=100.0, odometry_stamp_s=100.0,
+                                  now_s=100.0)
     np.testing.assert_array_equal(res.command_mps, ref.velocity_mps)
     assert res.diagnostic.values["cloud_points"] == "2"
 

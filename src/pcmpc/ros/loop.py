@@ -434,17 +434,34 @@ class ControlLoop:
                                     f"(future_stamp_tolerance_s {lead} s); clocks out of sync? see check_header_stamps")
         return None
 
-    def obstacle_input(self, readings: list[SensorReading]) -> tuple[np.ndarray, float]:
+    def obstacle_input(self, readings: list[SensorReading]) -> tuple[np.ndarray, float, dict]:
         """The perception hook: the latest reading of each enabled sensor (scan first)
-        -> (cloud (P, 2) in the body frame, its measurement time) for the controller.
+        -> (body-frame points (P, 2), measurement time, the controller's cloud arguments).
 
-        Today the points of all readings are used together, as measured at the oldest
-        reading's time (a scan and a cloud taken a few ms apart: the error is the
-        vehicle's motion in between). The readings also carry each sensor's field of
-        view and range (``SensorReading``), which the perception layer is to read here."""
+        One sensor: the controller gets it in its own frame with its mount and field of
+        view (a scan as the pcmpc.LaserScan, whose beams carry the field of view and the
+        REP 117 meaning of each range; a cloud with ``pointcloud_fov_deg`` and
+        ``pointcloud_range_max_m``), so the perception layer knows what was not seen.
+        Several sensors: their points are used together in the body frame, as measured at
+        the oldest reading's time (a few ms apart: the error is the vehicle's motion in
+        between), with a full-circle field of view (the union of the sensors' views is
+        not modelled: unseen space is then not avoided)."""
         parts = [r.points_m for r in readings]
-        cloud = np.concatenate(parts) if len(parts) > 1 else parts[0]
-        return cloud, min(r.stamp_s for r in readings)
+        points = np.concatenate(parts) if len(parts) > 1 else parts[0]
+        stamp_s = min(r.stamp_s for r in readings)
+        if len(readings) != 1:
+            return points, stamp_s, {"cloud": points}
+        r = readings[0]
+        mount = (r.mount.x_m, r.mount.y_m, r.mount.yaw_rad)
+        if r.scan is not None:
+            return points, stamp_s, {"cloud": r.scan, "sensor_pose": mount}
+        from ..perception import FieldOfView
+
+        c, s_ = math.cos(r.mount.yaw_rad), math.sin(r.mount.yaw_rad)
+        sensor = (points - np.array([r.mount.x_m, r.mount.y_m])) @ np.array([[c, -s_], [s_, c]])
+        rmax = r.range_max_m if math.isfinite(r.range_max_m) else self.controller.config.perception.memory.max_range_m
+        fov = FieldOfView(r.fov_min_rad, r.fov_max_rad, r.range_min_m, max(rmax, r.range_min_m + 1e-6))
+        return points, stamp_s, {"cloud": np.ascontiguousarray(sensor), "sensor_pose": mount, "field_of_view": fov}
 
     def _world_frame(self) -> str:
         if self.params.world_frame:
@@ -509,9 +526,9 @@ class ControlLoop:
             readings = [slot.value if slot.value.stamp_s <= now_s else slot.value.restamped(now_s)
                         for slot, key, _, _ in streams if key != "odom"]
             self.last_readings = tuple(readings)
-            cloud, stamp_s = self.obstacle_input(readings)
+            cloud, stamp_s, cloud_args = self.obstacle_input(readings)
             try:
-                cmd = self.controller.step(velocity_mps=odom.velocity_mps, waypoint=goal.position_m, cloud=cloud,
+                cmd = self.controller.step(velocity_mps=odom.velocity_mps, waypoint=goal.position_m, **cloud_args,
                                            position_m=odom.position_m, yaw_rad=odom.yaw_rad, stamp_s=stamp_s,
                                            odometry_stamp_s=min(self._odom.stamp_s, now_s), now_s=now_s)
             except Exception as exc:  # noqa: BLE001 - the node must keep running and hover
