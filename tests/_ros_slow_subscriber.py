@@ -11,6 +11,7 @@ inside their network namespace); stopped with SIGINT / SIGTERM.
 from __future__ import annotations
 
 import json
+import os
 import sys
 import time
 from pathlib import Path
@@ -24,7 +25,11 @@ def main(middleware: str, out: str) -> int:
 
     def callback(_msg) -> None:
         count["received"] += 1
-        Path(out).write_text(json.dumps(count))
+        # Write-then-rename: the driver may read the file at any moment (or stop this
+        # process mid-write); a reader must never see a truncated file.
+        tmp = Path(out).with_suffix(".tmp")
+        tmp.write_text(json.dumps(count))
+        os.replace(tmp, out)
         time.sleep(SLEEP_S)
 
     if middleware == "ros2":

@@ -78,6 +78,10 @@ class TrackerConfig:
       v^T Sigma_v^-1 v > the chi-square (2 dof) threshold.
     k_sigma: the predicted position uncertainty radius is k_sigma * sqrt(largest eigenvalue
       of the propagated position covariance).
+    release_hits: a moving track's current points leave the static cloud (the prediction
+      alone constrains them) only after this many hits; a younger moving track is
+      constrained both where it is and where it is predicted to be, so that a static
+      object wrongly flagged moving for a few scans stays constrained where it is.
     """
 
     accel_noise_mps2: float = 0.25
@@ -90,6 +94,7 @@ class TrackerConfig:
     moving_speed_mps: float = 0.25
     moving_chi2: float = 9.21
     k_sigma: float = 2.0
+    release_hits: int = 8
 
     def __post_init__(self) -> None:
         o = "tracker"
@@ -99,6 +104,7 @@ class TrackerConfig:
         object.__setattr__(self, "moving_speed_mps",
                            positive_float(f"{o}.moving_speed_mps", self.moving_speed_mps, allow_zero=True))
         object.__setattr__(self, "confirm_hits", int_at_least(f"{o}.confirm_hits", self.confirm_hits, 1))
+        object.__setattr__(self, "release_hits", int_at_least(f"{o}.release_hits", self.release_hits, 1))
 
 
 @dataclass(frozen=True)

@@ -6,19 +6,20 @@ Per measurement (``update``):
   2. the clusters are tracked in the odometry frame (``tracker``); clusters whose track
      is confirmed *moving* are also constrained at their predicted positions. A cluster
      that is partly hidden this scan (a nearer return beside its end, or the edge of a
-     partial field of view) has a centroid that slides as the view changes: it is
-     treated as static structure for that scan (velocity held at zero);
+     partial field of view) has a centroid that slides as the view changes: it keeps its
+     track alive but does not correct it (the track coasts on its prediction);
   3. the points of the other clusters go into the short-term memory (``memory``,
      odometry frame): a walker's path is not smeared into it;
   4. the observed region of the measurement goes into the region memory (``observed``)
      when unknown space is to be avoided.
 
 Per command (``scene``), in the body frame at the command time:
-  * static points: the current measurement's returns at full resolution — moving
-    clusters included: a static object whose track is wrongly flagged moving (the end of
-    a wall seen through an opening: its centroid slides as the view changes) stays
-    constrained where it is, and a walker is avoided where it is now as well as where it
-    is predicted to be — plus the remembered points the current scan does not see again: out of
+  * static points: the current measurement's returns at full resolution, but for the
+    clusters of *established* moving tracks (``tracker.release_hits``), which the
+    prediction alone constrains: a young moving track stays constrained where it is too,
+    so a static object wrongly flagged moving for a few scans (the end of a wall seen
+    through an opening: its centroid slides as the view changes) stays constrained —
+    plus the remembered points the current scan does not see again: out of
     its field of view, behind its returns (occluded), or on NaN beams. A remembered point
     in front of a current return (within the current free space) is gone, and one on the
     surface the scan sees now is replaced by the scan's own returns: what the sensor sees
@@ -146,8 +147,8 @@ class TrackedObstacle:
 class Scene:
     """What the OCP constrains, body frame at the command time.
 
-    static_m (P, 2) m: obstacle points (every current return, and the remembered points of
-    non-moving clusters the current scan does not see again).
+    static_m (P, 2) m: obstacle points (the current returns but those of established moving
+    tracks, and the remembered points of non-moving clusters the scan does not see again).
     point_spacing_m: spacing of the net that thinned them (every original static point is
     within it of a kept one). moving_m (N+1, K, 2), moving_distance_m (N+1, K): moving
     obstacles per horizon step (Problem.build's arguments). unknown_m (A, 2) and
@@ -225,7 +226,16 @@ class Perception:
         upd = self._tracker.update(clusters, pose, t, unreliable)
         moving_pts = upd.cluster_moving[clusters.labels] if pts.shape[0] else np.zeros(0, dtype=bool)
         self._memory.add_trusted(np.ascontiguousarray(pts[~moving_pts]), pose, t)
-        self._current = (pose, pts, measurement)
+        # Points of established moving tracks leave the static cloud (the prediction
+        # constrains them); a young moving track is kept where it is too.
+        released = np.zeros(len(clusters), dtype=bool)
+        tracks = upd.tracks
+        if len(tracks) and upd.cluster_moving.any():
+            row = np.searchsorted(tracks.ids, upd.cluster_track)
+            row = np.minimum(row, len(tracks) - 1)
+            released = upd.cluster_moving & (tracks.hits[row] >= self.config.tracker.release_hits)
+        keep = ~released[clusters.labels] if pts.shape[0] else np.zeros(0, dtype=bool)
+        self._current = (pose, np.ascontiguousarray(pts[keep]), measurement)
         policy = self.config.unknown_space.unknown.resolve(measurement.fov)
         self._avoid = policy is UnknownSpace.AVOID
         if self._avoid:

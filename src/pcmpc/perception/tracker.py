@@ -129,18 +129,20 @@ def _update(x, P, z, track_of, r2):  # pragma: no cover - compiled
 @nb.njit(cache=True, nogil=True)
 def _book(x, P, track_of, ext, unreliable, hits, last_hit, extent, static, t, max_radius, v0):  # pragma: no cover
     """Hits, stamps and extents of the matched tracks; static structure (extent above
-    max_radius) and clusters whose centroid is unreliable this scan (occluded, cut by the
-    field of view: the centroid slides as the view changes) get their velocity held at
-    zero with the prior's variance, so a track that becomes small and fully visible again
-    re-estimates it from scratch."""
+    max_radius) gets its velocity held at zero with the prior's variance, so a track that
+    becomes small again re-estimates it from scratch. A cluster whose centroid is
+    unreliable this scan (partly hidden) keeps its track alive but changes neither its
+    extent nor its static flag (its Kalman update was skipped)."""
     for k in range(x.shape[0]):
         c = track_of[k]
         if c < 0:
             continue
         hits[k] += 1
         last_hit[k] = t
+        if unreliable[c]:
+            continue
         extent[k] = ext[c]
-        static[k] = ext[c] > max_radius or unreliable[c]
+        static[k] = ext[c] > max_radius
         if static[k]:
             x[k, 2] = 0.0
             x[k, 3] = 0.0
@@ -323,7 +325,8 @@ class Tracker:
         """One scan's clusters (body frame) observed at ``stamp_s`` from body pose
         ``odom_pose`` (T_odom_body): predict, associate, update, birth, death.
         unreliable: (C,) bool, clusters whose centroid does not follow the object this
-        scan (occluded or cut by the field of view); they are treated as static structure."""
+        scan (partly hidden: occluded, or cut by the field of view); they keep their track
+        alive without correcting it (it coasts on its prediction for that scan)."""
         if not isinstance(clusters, Clusters):
             raise ValueError(f"clusters must be a Clusters, got {type(clusters).__name__}")
         if not isinstance(odom_pose, Pose2D):
@@ -368,7 +371,13 @@ class Tracker:
                  else np.ascontiguousarray(unreliable_all[usable]))
         r2 = cfg.measurement_noise_m ** 2
         track_of = _associate(self._x, self._P, z, r2, cfg.gate_chi2)
-        _update(self._x, self._P, z, track_of, r2)
+        # A partly hidden cluster's centroid is not the object's: it keeps the track
+        # alive (identity) but does not correct it (the track coasts on its prediction).
+        track_of_kf = track_of.copy()
+        if unrel.any():
+            hidden = (track_of >= 0) & unrel[np.maximum(track_of, 0)]
+            track_of_kf[hidden] = -1
+        _update(self._x, self._P, z, track_of_kf, r2)
         matched = track_of >= 0
         v0 = cfg.initial_speed_std_mps ** 2
         _book(self._x, self._P, track_of, ext, unrel, self._hits, self._last_hit, self._extent, self._static, t,
@@ -394,7 +403,7 @@ class Tracker:
             self._hits = np.concatenate((self._hits, np.ones(nn, dtype=np.int64)))
             self._last_hit = np.concatenate((self._last_hit, np.full(nn, t)))
             self._extent = np.concatenate((self._extent, ext[new]))
-            self._static = np.concatenate((self._static, (ext[new] > cfg.max_moving_radius_m) | unrel[new]))
+            self._static = np.concatenate((self._static, ext[new] > cfg.max_moving_radius_m))
             cluster_track[usable[new]] = ids_new
         # deaths
         alive = (t - self._last_hit) <= cfg.max_coast_s
