@@ -20,10 +20,13 @@ def run_metrics(log: RunLog) -> dict[str, Any]:
 
     reached / termination; time_to_goal_s (None unless reached); path_length_m (3D);
     min_lidar_distance_m over all revolutions; min_true_distance_m (vehicle centre to the
-    world geometry, horizontal); max_violation_m = max(0, d_s - min lidar distance);
-    solve time mean / p95 / max in ms; collisions: steps whose true distance is below
-    the body radius (plus the final state); status counts per CommandStatus.
-    Truth: min_static_clearance_m, min_moving_clearance_m (None without moving obstacles),
+    world geometry, horizontal) over every visited state, the final one included (the
+    colliding state of a COLLISION run: :meth:`RunLog.true_distances_m`);
+    max_violation_m = max(0, d_s - min lidar distance); solve time mean / p95 / max in ms;
+    collisions: visited states (rows and the final state) whose true distance is below
+    the body radius or that touch a moving obstacle; status counts per CommandStatus.
+    Truth: min_static_clearance_m, min_moving_clearance_m (None without moving obstacles;
+    both over every visited state, like min_true_distance_m),
     contacts (steps in contact with anything), unseen_entries (predicted positions outside
     the truly observed space, summed over steps), steps_with_unseen_entries,
     max_scan_age_s (now - stamp of the scan used).
@@ -32,16 +35,25 @@ def run_metrics(log: RunLog) -> dict[str, Any]:
     path_len = float(np.linalg.norm(np.diff(traj, axis=0), axis=1).sum()) if traj.shape[0] > 1 else 0.0
     dl = log.min_lidar_distance_m
     min_lidar = float(dl.min()) if dl.size else math.inf
-    dt = log.min_true_distance_m
+    rows_dt = log.min_true_distance_m
+    dt = log.true_distances_m()  # the final state too: a collision is decided on it
     solve_ms = log.solve_time_s * 1e3
     moving_contact = (
         log.moving_clearance_m.min(axis=1) < 0
         if log.moving_clearance_m.ndim == 2 and log.moving_clearance_m.shape[1] and log.steps
         else np.zeros(log.steps, dtype=bool)
     )
-    collisions = int(np.count_nonzero((dt < log.body_radius_m) | moving_contact)) + int(
-        log.termination is Termination.COLLISION
-    )
+    collisions = int(np.count_nonzero((rows_dt < log.body_radius_m) | moving_contact))
+    final_mc = np.asarray(log.final_moving_clearance_m, dtype=float)
+    if math.isnan(log.final_true_distance_m):
+        # A log without the final state's truth (built by hand): the runner only ends in
+        # COLLISION on a contact of that state.
+        collisions += int(log.termination is Termination.COLLISION)
+    else:
+        collisions += int(log.final_true_distance_m < log.body_radius_m or bool(final_mc.size and final_mc.min() < 0))
+    moving_all = log.moving_clearance_m.reshape(-1)
+    if final_mc.size and not math.isnan(log.final_true_distance_m):
+        moving_all = np.concatenate((moving_all, final_mc))
     reached = log.termination is Termination.REACHED
     final_dist = float(np.linalg.norm(log.final_position_m - log.goal_m))
     out = {
@@ -64,9 +76,7 @@ def run_metrics(log: RunLog) -> dict[str, Any]:
         "collisions": collisions,
         "status_counts": dict(Counter(log.status)),
         "min_static_clearance_m": _finite_or_none(float(dt.min()) - log.body_radius_m if dt.size else math.inf),
-        "min_moving_clearance_m": _finite_or_none(
-            float(log.moving_clearance_m.min()) if log.moving_clearance_m.size else math.inf
-        ),
+        "min_moving_clearance_m": _finite_or_none(float(moving_all.min()) if moving_all.size else math.inf),
         "contacts": int(np.count_nonzero(log.contact)),
         "unseen_entries": int(log.unseen_entries.sum()),
         "steps_with_unseen_entries": int(np.count_nonzero(log.unseen_entries)),

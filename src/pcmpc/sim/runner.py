@@ -208,6 +208,10 @@ class RunLog:
       truly observed space (module docstring; RunConfig.unseen_check_frame);
     scan_stamp_s (K,): measurement time of the scan used; estimate_position_m (K, 3),
       estimate_yaw_rad (K,): what the controller was given.
+    final_true_distance_m: the same distance as min_true_distance_m for the final state
+      (after the last action; the colliding state of a run that ended in COLLISION);
+      NaN when not recorded (a log built by hand). final_moving_clearance_m (M,): the
+      moving clearances of that state. :meth:`true_distances_m` joins rows and final state.
     """
 
     time_s: np.ndarray
@@ -241,6 +245,8 @@ class RunLog:
     scan_stamp_s: np.ndarray = field(default_factory=lambda: np.zeros(0))
     estimate_position_m: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
     estimate_yaw_rad: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    final_true_distance_m: float = math.nan
+    final_moving_clearance_m: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
     @property
     def steps(self) -> int:
@@ -249,6 +255,13 @@ class RunLog:
     def trajectory_m(self) -> np.ndarray:
         """All visited positions including the final one, shape (K + 1, 3)."""
         return np.vstack([self.position_m, self.final_position_m[None]])
+
+    def true_distances_m(self) -> np.ndarray:
+        """Distance to the static world of every visited state, the final one included
+        (K + 1,) (K, as min_true_distance_m, when the final one was not recorded)."""
+        if math.isnan(self.final_true_distance_m):
+            return np.asarray(self.min_true_distance_m, dtype=float)
+        return np.append(self.min_true_distance_m, self.final_true_distance_m)
 
     def save_npz(self, path) -> None:
         """Store the numeric log (not the world) for regression references."""
@@ -348,6 +361,10 @@ def run_closed_loop(
         "t", "p", "v", "yaw", "cmd", "pred", "n", "dl", "dt", "ts", "it", "st", "cloud",
         "mc", "unseen", "stamp", "pe", "ye")}
     termination = Termination.TIMEOUT
+    # Truth of the state after the last action (the colliding one when the run ends in
+    # contact); the per-step rows only hold states before an action.
+    final_gap = float(world.static_distance(start[None, :2], height_m=start[2])[0])
+    final_mg = _moving_gap(world, start, 0.0)
     window = int(round(cfg.stuck_window_s / ts)) if cfg.stuck_window_s > 0 else 0
     for k in range(total):
         t = state.time_s
@@ -404,6 +421,7 @@ def run_closed_loop(
         pos = state.position_m
         gap = float(world.static_distance(pos[None, :2], height_m=pos[2])[0])
         mg = _moving_gap(world, pos, state.time_s)
+        final_gap, final_mg = gap, mg
         if mg.size:
             gap = min(gap, float(mg.min()))
         if gap < body_r:
@@ -457,4 +475,6 @@ def run_closed_loop(
         scan_stamp_s=np.array(rows["stamp"]),
         estimate_position_m=np.array(rows["pe"]).reshape(-1, 3),
         estimate_yaw_rad=np.array(rows["ye"]),
+        final_true_distance_m=final_gap,
+        final_moving_clearance_m=np.asarray(final_mg, dtype=float) - body_r,
     )
