@@ -1,13 +1,19 @@
 """Running a batch: one run in this process (:func:`execute_run`), many on a process pool
 or a Dask cluster, resumable through the results store (:func:`run_batch`).
 
-Parallelism: ``concurrent.futures.ProcessPoolExecutor`` over ``workers`` processes
-(default: the machine's cores); every worker builds its own world, controller and plant
-from the picklable :class:`~pcmpc.sim.batch.specs.RunSpec` (numba kernels are cached on
-disk, so a worker starts in about a second). A ``scheduler`` address sends the same runs
-to an existing Dask cluster through ``dask.distributed.Client(ADDRESS)`` (same futures
-interface; dask is imported only then). Results do not depend on the executor for a
-configuration whose solver time budget is never reached (``time_budget_s``).
+Parallelism (:mod:`.executors`): ``concurrent.futures.ProcessPoolExecutor`` over
+``workers`` processes (default: the machine's cores); every worker builds its own world,
+controller and plant from the picklable :class:`~pcmpc.sim.batch.specs.RunSpec` (numba
+kernels are cached on disk, so a worker starts in about a second). ``scheduler="local"``
+runs the same runs on a ``dask.distributed.LocalCluster`` of ``workers`` processes, a
+``scheduler`` address on an existing Dask cluster (dask is imported only then). Results do
+not depend on the executor for a configuration whose solver time budget is never reached
+(``time_budget_s``).
+
+Summary files: written after every batch over *every* record of the folder's
+``results.jsonl`` (the last record of each key), grouped by set x plant x planner x
+configuration x settings hash, so a second command into the same folder adds its rows
+instead of overwriting the first one's (:func:`~pcmpc.sim.batch.summary.write_summary`).
 """
 
 from __future__ import annotations
@@ -17,13 +23,14 @@ import os
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable, Iterable, Mapping
+from typing import Any, Callable, Mapping
 
 import numpy as np
 
 from ...config import ControllerConfig
 from .barn import BARN_TIME_LIMIT_S, barn_run_reference, barn_score
 from .specs import SCHEMA, BatchSpec, RunSpec, plan_runs
+from .executors import iter_results, progress_bar
 from .store import RESULTS_FILE, append_record, finished_records
 from .summary import summarize, write_summary
 from .worldsets import WorldSet, load_world_entry
@@ -187,7 +194,8 @@ def rerun_log(record_or_spec: Mapping[str, Any] | RunSpec):
 @dataclass
 class BatchResult:
     """What :func:`run_batch` did. records: this batch's records (old and new), in run
-    order. computed / skipped: counts. files: written paths by name."""
+    order. computed / skipped: counts. files: written paths by name (the summary files
+    cover the whole folder). summary_rows: :func:`summarize` of this batch's records."""
 
     records: list[dict[str, Any]]
     computed: int
@@ -195,54 +203,6 @@ class BatchResult:
     files: dict[str, Path]
     sets: list[WorldSet]
     summary_rows: list[dict[str, Any]]
-
-
-def _progress(total: int, desc: str, enabled: bool):
-    if not enabled:
-        return None
-    try:
-        from tqdm import tqdm
-    except ImportError:  # pragma: no cover - tqdm is in the sim extra
-        return None
-    return tqdm(total=total, desc=desc, unit="run", disable=None, leave=True)
-
-
-def _iter_process_pool(pending: list[RunSpec], workers: int):
-    import multiprocessing as mp
-    from concurrent.futures import ProcessPoolExecutor, as_completed
-
-    # spawn: no fork of a parent that may hold threads (tqdm's monitor, dask, BLAS pools).
-    with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn")) as pool:
-        futures = [pool.submit(execute_run, r.to_dict()) for r in pending]
-        try:
-            for fut in as_completed(futures):
-                yield fut.result()
-        except BaseException:
-            for f in futures:
-                f.cancel()
-            raise
-
-
-def _iter_dask(pending: list[RunSpec], scheduler: Any):
-    try:
-        from dask.distributed import Client, as_completed
-    except ImportError:
-        raise ValueError(
-            "--scheduler needs dask.distributed: pip install 'dask[distributed]' (or the pcmpc[dask] extra)"
-        ) from None
-    own = not isinstance(scheduler, Client)
-    client = Client(scheduler) if own else scheduler
-    try:
-        futures = [client.submit(execute_run, r.to_dict(), pure=False, key=f"pcmpc-run-{i}-{time.time_ns()}") for i, r in enumerate(pending)]
-        try:
-            for fut in as_completed(futures):
-                yield fut.result()
-        except BaseException:
-            client.cancel(futures)
-            raise
-    finally:
-        if own:
-            client.close()
 
 
 def run_batch(spec: BatchSpec, *, progress: bool = True, on_record: Callable[[dict], None] | None = None) -> BatchResult:
@@ -267,18 +227,12 @@ def run_batch(spec: BatchSpec, *, progress: bool = True, on_record: Callable[[di
         pending.append(r)
     workers = spec.workers or os.cpu_count() or 1
     workers = max(1, min(workers, len(pending))) if pending else 1
-    bar = _progress(len(pending), f"bench-worlds ({spec.plant})", progress)
+    bar = progress_bar(len(pending), f"bench-worlds ({spec.plant})", progress)
     new: dict[str, dict] = {}
     try:
-        if not pending:
-            it: Iterable[dict] = iter(())
-        elif spec.scheduler is not None:
-            it = _iter_dask(pending, spec.scheduler)
-        elif workers == 1:
-            it = (execute_run(r) for r in pending)
-        else:
-            it = _iter_process_pool(pending, workers)
-        for rec in it:
+        # RunSpecs in this process, their plain dicts to worker processes.
+        payloads = pending if (workers == 1 and spec.scheduler is None) else [r.to_dict() for r in pending]
+        for rec in iter_results(execute_run, payloads, workers=workers, scheduler=spec.scheduler):
             append_record(results, rec)
             new[rec["key"]] = rec
             if on_record is not None:
@@ -298,5 +252,7 @@ def run_batch(spec: BatchSpec, *, progress: bool = True, on_record: Callable[[di
             listed.add(r.key)
     rows = summarize(records)
     files = {"results": results}
-    files.update(write_summary(records, out, rows=rows))
+    # Every record of the folder (other commands' too), the last one of each key.
+    folder = list(finished_records(results).values())
+    files.update(write_summary(folder, out))
     return BatchResult(records, computed=len(new), skipped=len(runs) - len(pending), files=files, sets=sets, summary_rows=rows)

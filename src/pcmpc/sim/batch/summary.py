@@ -1,6 +1,11 @@
 """Summaries of batch records (no figures): per-group rates, BARN scores, solve-time
 statistics, the BARN difficulty-metric analysis, and the ``summary.csv`` / ``summary.md`` /
 ``worlds.csv`` files.
+
+Groups: set x plant x planner x configuration name x ``settings_hash`` (everything of a
+run but its world, pair and seed: :attr:`RunSpec.settings_hash`), so runs of two commands
+with different settings into one folder are never pooled; ``summary.md`` lists what each
+settings hash stands for.
 """
 
 from __future__ import annotations
@@ -16,7 +21,7 @@ import numpy as np
 from .barn import BARN_METRICS
 from .specs import OUTCOMES
 
-__all__ = ["summarize", "summary_markdown", "barn_metric_analysis", "write_summary"]
+__all__ = ["GROUP_BY", "summarize", "summary_markdown", "settings_legend", "barn_metric_analysis", "write_summary"]
 
 
 def _mean(xs: Iterable[float | None]) -> float | None:
@@ -24,8 +29,13 @@ def _mean(xs: Iterable[float | None]) -> float | None:
     return float(np.mean(v)) if v else None
 
 
-def summarize(records: Sequence[Mapping[str, Any]], by: Sequence[str] = ("set", "plant", "planner", "config_name")) -> list[dict[str, Any]]:
-    """One row per group (default: set x plant x planner x config): counts and rates of
+#: default grouping of :func:`summarize`
+GROUP_BY = ("set", "plant", "planner", "config_name", "settings_hash")
+
+
+def summarize(records: Sequence[Mapping[str, Any]], by: Sequence[str] = GROUP_BY) -> list[dict[str, Any]]:
+    """One row per group (default: set x plant x planner x config x settings hash, in order
+    of first appearance): counts and rates of
     each outcome, mean BARN score (BARN sets), mean time of successful runs, closest true
     approach, solve time (step-weighted mean, median of the runs' p95, max), and the
     number of non-optimal commands by status."""
@@ -106,11 +116,11 @@ _CSV_COLUMNS = (
     "set", "plant", "planner", "config_name", "worlds", "runs", "success", "collision", "stuck", "timeout", "error",
     "success_rate", "collision_rate", "stuck_rate", "timeout_rate", "mean_score", "mean_time_s",
     "min_true_distance_m", "solve_mean_ms", "solve_p95_ms", "solve_max_ms", "steps",
-    "safe_suboptimal_steps", "recovery_steps", "fallback_steps",
+    "safe_suboptimal_steps", "recovery_steps", "fallback_steps", "settings_hash",
 )
 _WORLD_CSV_COLUMNS = (
     "set", "world", "plant", "planner", "config_name", "runs", "success", "collision", "stuck", "timeout",
-    "error", "mean_score", "mean_time_s", "min_true_distance_m", "solve_mean_ms", "solve_max_ms",
+    "error", "mean_score", "mean_time_s", "min_true_distance_m", "solve_mean_ms", "solve_max_ms", "settings_hash",
 )
 
 
@@ -130,8 +140,9 @@ def summary_markdown(rows: Sequence[Mapping[str, Any]], analysis: Sequence[Mappi
     """The summary rows (and the BARN metric analysis) as Markdown tables."""
     buf = io.StringIO()
     buf.write("| set | plant | planner | config | runs | success | collision | stuck | timeout | error "
-              "| mean score | mean time (s) | min clearance (m) | solve mean / p95 / max (ms) | recovery / fallback steps |\n")
-    buf.write("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n")
+              "| mean score | mean time (s) | min clearance (m) | solve mean / p95 / max (ms) | recovery / fallback steps "
+              "| settings |\n")
+    buf.write("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n")
     for r in rows:
         n = r["runs"]
         buf.write(
@@ -139,7 +150,7 @@ def summary_markdown(rows: Sequence[Mapping[str, Any]], analysis: Sequence[Mappi
             f"| {_pct(r['collision'], n)} | {_pct(r['stuck'], n)} | {_pct(r['timeout'], n)} | {r['error']} "
             f"| {_fmt(r['mean_score'])} | {_fmt(r['mean_time_s'], 1)} | {_fmt(r['min_true_distance_m'])} "
             f"| {_fmt(r['solve_mean_ms'], 2)} / {_fmt(r['solve_p95_ms'], 2)} / {_fmt(r['solve_max_ms'], 1)} "
-            f"| {r['recovery_steps']} / {r['fallback_steps']} |\n"
+            f"| {r['recovery_steps']} / {r['fallback_steps']} | {r.get('settings_hash') or '–'} |\n"
         )
     if analysis:
         buf.write("\nBARN difficulty metrics vs failure (per world; point-biserial r, two-sided p; AUC of the "
@@ -150,28 +161,54 @@ def summary_markdown(rows: Sequence[Mapping[str, Any]], analysis: Sequence[Mappi
 
 
 def write_summary(records: Sequence[Mapping[str, Any]], out_dir: str | Path, *, rows=None) -> dict[str, Path]:
-    """summary.csv, summary.md (with the BARN analysis when BARN worlds are present) and
-    worlds.csv (one row per world x plant x planner x config) in ``out_dir``."""
+    """summary.csv, summary.md (with the settings legend, and the BARN analysis when BARN
+    worlds are present) and worlds.csv (one row per world x plant x planner x config x
+    settings) in ``out_dir``, over ``records`` (run_batch passes every record of the
+    folder's results.jsonl)."""
     out = Path(out_dir)
     rows = summarize(records) if rows is None else rows
     files = {}
     files["summary_csv"] = _write_csv(out / "summary.csv", rows, _CSV_COLUMNS)
     analysis = []
-    for key in {(r.get("plant"), r.get("planner"), r.get("config_name")) for r in records if r.get("kind") == "barn"}:
-        sub = [r for r in records if r.get("kind") == "barn" and (r.get("plant"), r.get("planner"), r.get("config_name")) == key]
-        a = barn_metric_analysis(sub)
+    group = lambda r: (r.get("plant"), r.get("planner"), r.get("config_name"), r.get("settings_hash"))  # noqa: E731
+    barn = [r for r in records if r.get("kind") == "barn"]
+    for key in {group(r) for r in barn}:
+        a = barn_metric_analysis([r for r in barn if group(r) == key])
         if a:
             analysis.append((key, a))
-    md = "# bench-worlds summary\n\n" + summary_markdown(rows)
+    md = f"# bench-worlds summary\n\n{len(records)} run(s), every record of results.jsonl.\n\n" + summary_markdown(rows)
+    md += "\n" + settings_legend(records)
     for key, a in sorted(analysis, key=lambda t: tuple(map(str, t[0]))):
-        md += f"\n## BARN metrics — plant {key[0]}, planner {key[1]}, config {key[2]}\n\n"
+        md += f"\n## BARN metrics — plant {key[0]}, planner {key[1]}, config {key[2]}, settings {key[3]}\n\n"
         md += _analysis_md(a)
     p = out / "summary.md"
     p.write_text(md)
     files["summary_md"] = p
-    wrows = summarize(records, by=("set", "world", "plant", "planner", "config_name"))
+    wrows = summarize(records, by=("set", "world", "plant", "planner", "config_name", "settings_hash"))
     files["worlds_csv"] = _write_csv(out / "worlds.csv", wrows, _WORLD_CSV_COLUMNS)
     return files
+
+
+def settings_legend(records: Sequence[Mapping[str, Any]]) -> str:
+    """Markdown table: what each settings hash of ``records`` stands for (the run settings
+    of its first record's spec: configuration, duration, body radius, goal tolerance,
+    lidar noise and dropouts, planner)."""
+    seen: dict[str, Mapping[str, Any]] = {}
+    for r in records:
+        h = r.get("settings_hash")
+        if h is not None and h not in seen:
+            seen[h] = r
+    if not seen:
+        return ""
+    s = ("| settings | config | duration (s) | body radius (m) | goal tolerance (m) | lidar beams / noise (m) / dropout "
+         "| planner |\n|---|---|---|---|---|---|---|\n")
+    for h, r in seen.items():
+        sp = r.get("spec") or {}
+        lid = sp.get("lidar") or {}
+        s += (f"| {h} | {r.get('config_name')} | {_fmt(sp.get('duration_s'), 1)} | {_fmt(r.get('body_radius_m'))} "
+              f"| {_fmt(sp.get('goal_tolerance_m'), 2)} | {lid.get('num_beams', '–')} / {_fmt(lid.get('range_noise_std_m'))} "
+              f"/ {_fmt(lid.get('dropout_probability'))} | {r.get('planner')} |\n")
+    return s
 
 
 def _write_csv(path: Path, rows: Sequence[Mapping[str, Any]], columns: Sequence[str]) -> Path:
