@@ -11,7 +11,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from ..sim.batch import BARN_TIME_LIMIT_S, PLANNERS, PLANTS, BatchSpec, run_batch, summary_markdown
+from ..sim.batch import BARN_TIME_LIMIT_S, LOCAL_CLUSTER, PLANNERS, PLANTS, BatchSpec, run_batch, summary_markdown
 
 __all__ = ["add_arguments", "run"]
 
@@ -41,8 +41,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--altitude", type=float, default=0.3, metavar="M", help="z of starts and goals (default: %(default)s)")
     p.add_argument("--lidar-noise", type=float, metavar="STD_M", help="lidar range noise, standard deviation (m)")
     p.add_argument("--out", metavar="DIR", default="out/bench-worlds", help="output folder (default: %(default)s)")
-    p.add_argument("--workers", type=int, metavar="N", help="worker processes (default: the machine's cores)")
-    p.add_argument("--scheduler", metavar="ADDRESS", help="run on an existing Dask cluster (needs dask[distributed])")
+    p.add_argument("--workers", type=int, metavar="N", help="worker processes of the pool or of --dask (default: the machine's cores)")
+    route = p.add_mutually_exclusive_group()
+    route.add_argument("--scheduler", metavar="ADDRESS", help="run on an existing Dask cluster, e.g. tcp://10.0.0.5:8786 (pcmpc[dask] extra)")
+    route.add_argument("--dask", action="store_true",
+                       help="run on a Dask LocalCluster of --workers processes on 127.0.0.1 (pcmpc[dask] extra); default: a process pool")
     p.add_argument("--retry-errors", action="store_true", help="rerun the runs recorded with outcome 'error'")
     p.add_argument("--figures", action="store_true", help="also write figures (BARN: success vs metrics) to OUT/figures")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -60,7 +63,8 @@ def run(args: argparse.Namespace) -> int:
         pair_seed=args.pair_seed, min_clearance_m=args.min_clearance, min_separation_m=args.min_separation,
         seeds=args.seeds, plant=args.plant, config=args.config, time_budget_s=args.time_budget, planner=args.planner,
         duration_s=args.duration, goal_tolerance_m=args.goal_tolerance, body_radius_m=args.body_radius,
-        altitude_m=args.altitude, lidar=lidar, workers=args.workers, scheduler=args.scheduler,
+        altitude_m=args.altitude, lidar=lidar, workers=args.workers,
+        scheduler=LOCAL_CLUSTER if args.dask else args.scheduler,
         retry_errors=args.retry_errors,
     )
     res = run_batch(spec, progress=not args.no_progress)
@@ -69,6 +73,7 @@ def run(args: argparse.Namespace) -> int:
             print(f"{ws.name}: {len(ws.skipped)} index(es) without a grid file skipped", file=sys.stderr)
     print(f"{res.computed} run(s) computed, {res.skipped} already in {res.files['results']}")
     print(summary_markdown(res.summary_rows))
+    print(f"(this command's runs; {res.files['summary_md']} covers every run of {res.files['results']})")
     if args.figures and any(r.get("kind") == "barn" for r in res.records):
         from ..plots import plot_success_vs_metrics
 

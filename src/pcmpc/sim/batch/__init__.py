@@ -3,6 +3,7 @@
     pcmpc bench-worlds barn:0-299 --plant ground --out out/barn
     pcmpc bench-worlds ../shared/data/maps/*/*.yaml --num-pairs 20 --pair-seed 1
     pcmpc bench-worlds barn:5,15,25 --planner gap --scheduler tcp://10.0.0.5:8786
+    pcmpc bench-worlds barn:0-49 --dask --workers 8        # a Dask LocalCluster
 
 From Python: ``run_batch(BatchSpec(worlds=[...], ...))``. One module per role, imports
 flowing down this list:
@@ -15,8 +16,11 @@ flowing down this list:
   one run is, and its key);
 * :mod:`.store` — the append-only ``results.jsonl`` and resuming from it;
 * :mod:`.summary` — statistics and the summary files (no figures);
-* :mod:`.execute` — one run (:func:`execute_run`), serial / process-pool / Dask execution
-  and :func:`run_batch`.
+* :mod:`.executors` — where runs execute: serially, a spawned process pool, a Dask
+  ``LocalCluster`` (``scheduler="local"``) or an existing Dask cluster;
+* :mod:`.execute` — one run (:func:`execute_run`) and :func:`run_batch`;
+* :mod:`.safety` — the seeded fault-injection campaign of ``bench/safety_stats.py``
+  (random worlds, both plants, per-run fault draws, clearance / chatter statistics).
 
 Outcomes: ``success`` (reached, no collision), ``collision``, ``stuck`` (the runner's
 no-progress window: a local minimum or an impassable gap), ``timeout``, ``error`` (the run
@@ -25,9 +29,10 @@ raised; the message is kept).
 Output folder: ``results.jsonl`` (one JSON line appended and fsync'ed per finished run,
 keyed by world + pair + seed + plant + configuration hash; a rerun skips every key already
 there, and a line cut by a kill is dropped and recomputed), ``summary.csv`` /
-``summary.md`` (per set: rates, mean score, times, solve-time statistics),
-``worlds.csv`` (one row per world), and for BARN sets the difficulty-metric analysis in
-``summary.md``. The figures are in :mod:`pcmpc.plots` (``plot_success_vs_metrics``,
+``summary.md`` (per set x plant x planner x config x settings hash: rates, mean score,
+times, solve-time statistics; over *every* record of ``results.jsonl``, so commands that
+share a folder add rows instead of overwriting each other's), ``worlds.csv`` (one row per
+world), and for BARN sets the difficulty-metric analysis in ``summary.md``. The figures are in :mod:`pcmpc.plots` (``plot_success_vs_metrics``,
 ``plot_record_trajectory``), the command line in :mod:`pcmpc.cli.bench_worlds`.
 
 The simulation modules (the worlds pull scipy.spatial) are imported inside the functions
@@ -54,6 +59,7 @@ from .barn import (
     path_length_m,
 )
 from .execute import BatchResult, code_digest, execute_run, rerun_log, run_batch
+from .executors import LOCAL_CLUSTER, iter_results, local_cluster
 from .specs import OUTCOMES, PLANNERS, PLANTS, BatchSpec, RunSpec, builtin_config_path, plan_runs, resolve_config
 from .store import read_results
 from .summary import barn_metric_analysis, summarize, summary_markdown, write_summary
@@ -100,6 +106,9 @@ __all__ = [
     "load_pairs_file",
     "sample_start_goal_pairs",
     "free_space_bottleneck_m",
+    "LOCAL_CLUSTER",
+    "iter_results",
+    "local_cluster",
     "code_digest",
     "execute_run",
     "rerun_log",

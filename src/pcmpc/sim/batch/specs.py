@@ -155,8 +155,10 @@ class BatchSpec:
     goal_tolerance_m: default 1.0 for BARN worlds, 0.5 otherwise. body_radius_m: the
     collision disc (default 0.33, the Jackal's circumscribed radius). altitude_m: z of
     every start and goal. lidar: LidarConfig fields (default 360 beams, 10 m).
-    out_dir: results folder. workers: processes (default os.cpu_count()). scheduler: a Dask
-    scheduler address or a ``dask.distributed.Client``. retry_errors: rerun records whose
+    out_dir: results folder. workers: processes of the pool or of the local cluster
+    (default os.cpu_count()). scheduler: None (a process pool), ``"local"`` (a Dask
+    LocalCluster, :mod:`.executors`), a Dask scheduler address or a
+    ``dask.distributed.Client``. retry_errors: rerun records whose
     outcome is "error".
     """
 
