@@ -1,87 +1,115 @@
-"""Closed-loop safety statistics over seeded random worlds (cylinders and walls, lidar
-noise on), for the kinematic and the quadrotor plants.
+"""Closed-loop safety statistics over seeded random worlds with faults drawn per run, for the
+kinematic and the quadrotor plants, on a process pool or a Dask cluster, resumably.
 
-    .venv/bin/python bench/safety_stats.py                # 200 worlds x 2 plants
-    .venv/bin/python bench/safety_stats.py --worlds 20 --jobs 2
+    .venv/bin/python bench/safety_stats.py                          # 400 runs, process pool
+    .venv/bin/python bench/safety_stats.py --runs 10000 --dask      # a Dask LocalCluster
+    .venv/bin/python bench/safety_stats.py --runs 10000 --scheduler tcp://10.0.0.5:8786
+    .venv/bin/python bench/safety_stats.py --walkers 0 3 --lidar-presets default_360 sick_180
 
-Every world starts the vehicle at rest with >= 1 m clearance, so a safe stop is always
-possible: any collision is the controller's fault. Reports collisions, the distribution of
-the minimum true distance (vehicle centre to the world geometry) against d_s, how often
-each command status occurred (fallback, recovery, ...), and the outcomes. Prints Markdown
-tables; --json writes one line per run.
+Run i uses world seed i // (number of plants) and plant i % (number of plants): every world
+is driven by each plant once, with the same faults (drawn from the world seed: lidar noise
+σ, beam dropouts, scan latency, odometry noise and drift; optionally walkers and partial
+fields of view). Every vehicle starts at rest >= 1 m from everything, so a safe stop is
+always possible: any contact is the controller's fault. Results go to OUT/results.jsonl
+one line per finished run; a rerun with the same settings skips the finished runs (so an
+interrupted campaign continues, and ``--runs`` can be raised later). The campaign and the
+statistics are :mod:`pcmpc.sim.batch.safety`. Prints Markdown tables (also written to
+OUT/summary.md).
 """
 
 from __future__ import annotations
 
 import argparse
-import json
-import os
 import sys
 import time
-from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
 
-import numpy as np
-from tqdm import tqdm
+from _common import command_line, machine_line  # noqa: E402  (bench/ is on sys.path)
 
-from _common import machine_line  # noqa: E402  (bench/ is on sys.path)
+from pcmpc.sim.batch import LOCAL_CLUSTER
+from pcmpc.sim.batch.safety import (
+    SAFETY_PLANTS,
+    FaultRanges,
+    plan_safety_runs,
+    run_safety_campaign,
+    safety_markdown,
+    safety_rows,
+)
 
 
-def one_run(args: tuple[int, str, float]) -> dict:
-    seed, plant_name, noise = args
-    from pcmpc import BackupController
-    from pcmpc.sim.lidar import Lidar, LidarConfig
-    from pcmpc.sim.metrics import run_metrics
-    from pcmpc.sim.plants import KinematicPlant, QuadrotorPlant
-    from pcmpc.sim.random_worlds import random_world
-    from pcmpc.sim.runner import RunConfig, run_closed_loop
+def _pair(ap: argparse.ArgumentParser, flag: str, default, help_: str, metavar=("MIN", "MAX"), type_=float) -> None:
+    ap.add_argument(flag, nargs=2, type=type_, default=list(default), metavar=metavar,
+                    help=f"{help_} (default: {default[0]} {default[1]})")
 
-    rw = random_world(seed)
-    plant = KinematicPlant() if plant_name == "kinematic" else QuadrotorPlant()
-    lidar = Lidar(LidarConfig(range_noise_std_m=noise), np.random.default_rng(seed))
-    log = run_closed_loop(rw.world, BackupController(), plant, lidar, rw.goal_m, rw.start_m,
-                          RunConfig(duration_s=40.0), name=f"random-{seed}")
-    m = run_metrics(log)
-    m["seed"] = seed
-    return m
+
+def parse(argv=None) -> argparse.Namespace:
+    d = FaultRanges()
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--runs", type=int, default=400, help="total runs, spread over the plants (default: 400)")
+    ap.add_argument("--worlds", type=int, help="older form: this many worlds per plant (--runs = worlds x plants)")
+    ap.add_argument("--plants", nargs="+", default=list(SAFETY_PLANTS), choices=SAFETY_PLANTS)
+    ap.add_argument("--out", default="out/safety-stats", help="results folder (default: %(default)s)")
+    ap.add_argument("--workers", "--jobs", type=int, dest="workers", help="processes (default: the machine's cores)")
+    route = ap.add_mutually_exclusive_group()
+    route.add_argument("--dask", action="store_true", help="run on a Dask LocalCluster of --workers processes (127.0.0.1)")
+    route.add_argument("--scheduler", metavar="ADDRESS", help="run on an existing Dask cluster")
+    ap.add_argument("--config", default="paper", help="controller configuration: YAML, built-in name or 'paper' (default)")
+    ap.add_argument("--time-budget", type=float, metavar="S", help="override the solver time budget")
+    ap.add_argument("--duration", type=float, default=40.0, help="simulated seconds per run (default: %(default)s)")
+    ap.add_argument("--body-radius", type=float, default=0.25, help="collision disc, m (default: %(default)s)")
+    _pair(ap, "--lidar-noise", d.lidar_noise_std_m, "lidar range noise σ range, m")
+    _pair(ap, "--dropout", d.dropout_probability, "beam dropout probability range")
+    _pair(ap, "--latency", d.scan_latency_s, "scan latency range, s")
+    _pair(ap, "--position-noise", d.position_noise_std_m, "odometry position noise σ range, m")
+    _pair(ap, "--velocity-noise", d.velocity_noise_std_mps, "odometry velocity noise σ range, m/s")
+    _pair(ap, "--yaw-noise", d.yaw_noise_std_rad, "odometry yaw noise σ range, rad")
+    _pair(ap, "--drift", d.odometry_drift_m_per_sqrt_s, "odometry position drift range, m/√s")
+    _pair(ap, "--walkers", d.walkers, "random walkers per world, inclusive range", type_=int)
+    _pair(ap, "--walker-speed", d.walker_speed_mps, "walker speed range, m/s")
+    ap.add_argument("--lidar-presets", nargs="+", default=list(d.lidar_presets), metavar="NAME",
+                    help="sensors drawn per world: default_360, ust10_270, sick_180, depth_camera_87 (partial fields of view)")
+    ap.add_argument("--no-faults", action="store_true", help="no faults at all (a baseline)")
+    ap.add_argument("--retry-errors", action="store_true", help="rerun the runs recorded with outcome 'error'")
+    ap.add_argument("--no-progress", action="store_true")
+    return ap.parse_args(argv)
+
+
+def faults_of(args: argparse.Namespace) -> FaultRanges:
+    if args.no_faults:
+        zero = (0.0, 0.0)
+        return FaultRanges(zero, zero, zero, zero, zero, zero, zero, (0, 0), lidar_presets=("default_360",))
+    return FaultRanges(
+        lidar_noise_std_m=tuple(args.lidar_noise), dropout_probability=tuple(args.dropout),
+        scan_latency_s=tuple(args.latency), position_noise_std_m=tuple(args.position_noise),
+        velocity_noise_std_mps=tuple(args.velocity_noise), yaw_noise_std_rad=tuple(args.yaw_noise),
+        odometry_drift_m_per_sqrt_s=tuple(args.drift), walkers=tuple(args.walkers),
+        walker_speed_mps=tuple(args.walker_speed), lidar_presets=tuple(args.lidar_presets),
+    )
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--worlds", type=int, default=200)
-    ap.add_argument("--plants", nargs="+", default=["kinematic", "quadrotor"])
-    ap.add_argument("--lidar-noise", type=float, default=0.01, help="range noise std, m (default 0.01)")
-    ap.add_argument("--jobs", type=int, default=os.cpu_count() or 1)
-    ap.add_argument("--json", metavar="FILE", help="write one JSON line per run")
-    args = ap.parse_args(argv)
-    tasks = [(s, p, args.lidar_noise) for p in args.plants for s in range(args.worlds)]
-    t0 = time.perf_counter()
-    with ProcessPoolExecutor(max_workers=args.jobs) as pool:
-        results = list(tqdm(pool.map(one_run, tasks, chunksize=4), total=len(tasks), file=sys.stderr))
+    args = parse(argv)
+    try:
+        runs = args.worlds * len(args.plants) if args.worlds is not None else args.runs
+        specs = plan_safety_runs(runs, plants=args.plants, config=args.config, faults=faults_of(args),
+                                 duration_s=args.duration, body_radius_m=args.body_radius, time_budget_s=args.time_budget)
+        scheduler = LOCAL_CLUSTER if args.dask else args.scheduler
+        t0 = time.perf_counter()
+        records, computed = run_safety_campaign(specs, args.out, workers=args.workers, scheduler=scheduler,
+                                                progress=not args.no_progress, retry_errors=args.retry_errors)
+    except ValueError as exc:
+        print(f"safety_stats: {exc}", file=sys.stderr)
+        return 2
     wall = time.perf_counter() - t0
-    if args.json:
-        with open(args.json, "w") as f:
-            for r in results:
-                f.write(json.dumps(r) + "\n")
-    d_s = results[0]["safety_distance_m"]
-    print(f"# safety statistics — {machine_line()}; "
-          f"{args.worlds} random worlds, lidar noise {args.lidar_noise} m; {wall:.0f} s wall")
-    print()
-    print("| plant | runs | collisions | reached | stuck | timeout | min true dist. min / p1 / p5 / median (m) | "
-          "runs below d_s-1cm / d_s-5cm | steps: fallback / recovery / safe-subopt. | runs with a fallback |")
-    print("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
-    for plant in args.plants:
-        rs = [r for r in results if r["plant"].startswith(plant[:5])]
-        dmin = np.array([r["min_true_distance_m"] if r["min_true_distance_m"] is not None else np.inf for r in rs])
-        steps = sum(r["steps"] for r in rs)
-        cnt = lambda key: sum(r["status_counts"].get(key, 0) for r in rs)  # noqa: E731
-        term = lambda t: sum(r["termination"] == t for r in rs)  # noqa: E731
-        print(
-            f"| {plant} | {len(rs)} | {sum(r['collisions'] for r in rs)} | {term('reached')} | {term('stuck')} | "
-            f"{term('timeout')} | {dmin.min():.3f} / {np.percentile(dmin, 1):.3f} / {np.percentile(dmin, 5):.3f} / "
-            f"{np.median(dmin):.3f} | {int((dmin < d_s - 0.01).sum())} / {int((dmin < d_s - 0.05).sum())} | "
-            f"{cnt('fallback') / steps:.2%} / {cnt('recovery') / steps:.2%} / {cnt('safe_suboptimal') / steps:.2%} | "
-            f"{sum(r['status_counts'].get('fallback', 0) > 0 for r in rs)} |"
-        )
+    new = [r for r in records if r.get("wall_time_s") is not None]
+    route = "Dask LocalCluster" if args.dask else (f"Dask {args.scheduler}" if args.scheduler else "process pool")
+    head = (f"# safety statistics — {machine_line()}\n\n`{command_line(argv)}`\n\n"
+            f"{len(records)} runs ({computed} computed now, {len(records) - computed} resumed from "
+            f"{Path(args.out) / 'results.jsonl'}) on a {route}; {wall:.0f} s wall; "
+            f"mean {sum(r['wall_time_s'] for r in new) / max(len(new), 1):.1f} s of one worker per run\n\n")
+    text = head + safety_markdown(safety_rows(records))
+    print(text)
+    (Path(args.out) / "summary.md").write_text(text)
     return 0
 
 
