@@ -107,6 +107,10 @@ def main(argv=None) -> int:
             f"{len(records)} runs ({computed} computed now, {len(records) - computed} resumed from "
             f"{Path(args.out) / 'results.jsonl'}) on a {route}; {wall:.0f} s wall; "
             f"mean {sum(r['wall_time_s'] for r in new) / max(len(new), 1):.1f} s of one worker per run\n\n")
+    digests = {r.get("code_digest") for r in records}
+    if len(digests) > 1:
+        head += (f"Note: these records come from {len(digests)} versions of the code (code_digest); "
+                 "use a fresh --out to measure one version.\n\n")
     text = head + safety_markdown(safety_rows(records))
     print(text)
     (Path(args.out) / "summary.md").write_text(text)

@@ -44,8 +44,10 @@ PLANTS = ("kinematic", "quadrotor", "ground")
 OUTCOMES = ("success", "collision", "stuck", "timeout", "error")
 #: high-level waypoint sources
 PLANNERS = ("none", "gap")
-#: version of the record layout; part of every run key
-SCHEMA = 1
+#: version of the record layout and meaning; part of every run key. 2: the minimum
+#: clearance and the collision count include the final (colliding) state, so a resume
+#: recomputes records of version 1 instead of mixing the two.
+SCHEMA = 2
 
 
 def builtin_config_path(name: str) -> Path:
