@@ -19,8 +19,7 @@ import pytest
 import yaml
 
 from pcmpc.sim import batch
-from pcmpc.sim.batch import BatchSpec, read_results, run_batch
-from pcmpc.sim.batch import safety
+from pcmpc.sim.batch import BatchSpec, read_results, run_batch, safety
 from pcmpc.sim.batch.safety import FaultRanges, draw_faults, plan_safety_runs, recovery_chatter, run_safety_campaign
 
 distributed = pytest.importorskip("dask.distributed", reason="the pcmpc[dask] extra is part of ./setup")

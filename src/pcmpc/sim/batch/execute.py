@@ -29,8 +29,8 @@ import numpy as np
 
 from ...config import ControllerConfig
 from .barn import BARN_TIME_LIMIT_S, barn_run_reference, barn_score
-from .specs import SCHEMA, BatchSpec, RunSpec, plan_runs
 from .executors import iter_results, progress_bar
+from .specs import SCHEMA, BatchSpec, RunSpec, plan_runs
 from .store import RESULTS_FILE, append_record, finished_records
 from .summary import summarize, write_summary
 from .worldsets import WorldSet, load_world_entry

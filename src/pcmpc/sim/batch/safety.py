@@ -115,7 +115,9 @@ class FaultRanges:
         presets = tuple(self.lidar_presets)
         bad = [p for p in presets if p not in _FOV_PRESETS]
         if not presets or bad:
-            raise ValueError(f"FaultRanges.lidar_presets must be a non-empty subset of {_FOV_PRESETS}, got {self.lidar_presets!r}")
+            raise ValueError(
+                f"FaultRanges.lidar_presets must be a non-empty subset of {_FOV_PRESETS}, got {self.lidar_presets!r}"
+            )
         object.__setattr__(self, "lidar_presets", presets)
 
     def to_dict(self) -> dict[str, Any]:
@@ -405,7 +407,8 @@ def safety_markdown(rows: Sequence[Mapping[str, Any]]) -> str:
     for r in rows:
         s += (f"| {r['plant']} | {r['runs']} | {r['errors']} | {r['collision_runs']} | {r['reached']} / {r['stuck']} / "
               f"{r['timeout']} | {_f(r['clearance_min_m'])} / {_f(r['clearance_p0.1_m'])} / {_f(r['clearance_p1_m'])} / "
-              f"{_f(r['clearance_median_m'])} | {_f(r['safety_distance_m'], '.2f')} | {r['below_ds_1cm']} / {r['below_ds_5cm']} |\n")
+              f"{_f(r['clearance_median_m'])} | {_f(r['safety_distance_m'], '.2f')} "
+              f"| {r['below_ds_1cm']} / {r['below_ds_5cm']} |\n")
     s += ("\n| plant | fallback steps / runs | recovery steps / runs | runs in recovery | chatter: worst sign changes "
           "in 1 s / runs > 2 per s / median per s | wall time per run (s) |\n|---|---|---|---|---|---|\n")
     for r in rows:

@@ -170,7 +170,10 @@ def write_summary(records: Sequence[Mapping[str, Any]], out_dir: str | Path, *, 
     files = {}
     files["summary_csv"] = _write_csv(out / "summary.csv", rows, _CSV_COLUMNS)
     analysis = []
-    group = lambda r: (r.get("plant"), r.get("planner"), r.get("config_name"), r.get("settings_hash"))  # noqa: E731
+
+    def group(r):
+        return (r.get("plant"), r.get("planner"), r.get("config_name"), r.get("settings_hash"))
+
     barn = [r for r in records if r.get("kind") == "barn"]
     for key in {group(r) for r in barn}:
         a = barn_metric_analysis([r for r in barn if group(r) == key])
