@@ -124,7 +124,7 @@ def main(argv=None) -> int:
             rtf_med, rtf_min = float(np.median(rtfs)), float(min(rtfs))
             if plant_name == "quadrotor" and rtf_min < TARGET_RTF_QUADROTOR:
                 failures.append((scen.name, rtf_min))
-            print(f"| {scen.name} | {plant_name} | {log.steps} | {term} | {float(np.min(log.min_true_distance_m)):.3f} | "
+            print(f"| {scen.name} | {plant_name} | {log.steps} | {term} | {float(np.min(log.true_distances_m())):.3f} | "
                   f"{solve.mean():.3f} | {np.percentile(solve, 95):.3f} | {solve.max():.3f} | "
                   f"{np.percentile(step_ms, 95):.2f} | {step_ms.max():.2f} | {not_opt_s} | {rtf_med:.1f}x | {rtf_min:.1f}x |")
             sys.stdout.flush()

@@ -655,6 +655,8 @@ def slow_subscriber_does_not_slow_the_node(rec, scn):
 
 
 def markers_published_every_tick(rec, scn):
-    # No tracks until the perception layer lands: an empty MarkerArray per tick.
+    # A MarkerArray per tick (at least 70 % of them reach the recorder on a loaded
+    # machine); the scenario's post is in view on commanding ticks, so the perception
+    # layer tracks it and some arrays carry its markers (cylinder + predicted path).
     assert len(rec["markers"]) >= 0.7 * len(rec["cmd"]), (len(rec["markers"]), len(rec["cmd"]))
-    assert all(m[2] == 0 for m in rec["markers"])
+    assert any(m[2] > 0 for m in rec["markers"]), rec["markers"][:5]

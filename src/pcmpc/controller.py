@@ -379,13 +379,19 @@ class BackupController:
             return np.zeros((n, 3))
         m = cfg.model
         alpha = m.sample_time_s / m.time_constant_s
-        lo, hi = cfg.limits.lower, cfg.limits.upper
+        lo, hi = cfg.limits.lower_mps, cfg.limits.upper_mps
         u = np.zeros((n, 3))
-        v = np.asarray(velocity_local_mps, dtype=float).copy()
         gain = (1.0 - alpha) / (alpha * m.velocity_gain)
-        for k in range(n):
-            u[k] = np.clip(-gain * v, lo, hi)
-            v = v + alpha * (m.velocity_gain * u[k] - v)
+        # Plain floats per axis: the axes are independent, and numpy's per-call overhead
+        # on 3-vectors cost ~1 ms per call here (twice per non-optimal step).
+        for ax in range(3):
+            v = float(velocity_local_mps[ax])
+            a, b = lo[ax], hi[ax]
+            for k in range(n):
+                uk = -gain * v
+                uk = a if uk < a else (b if uk > b else uk)
+                u[k, ax] = uk
+                v = v + alpha * (m.velocity_gain * uk - v)
         return u
 
     def _violations(self, problem: Problem, u: np.ndarray, observed) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

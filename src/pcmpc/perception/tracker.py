@@ -114,13 +114,27 @@ def _update(x, P, z, track_of, r2):  # pragma: no cover - compiled
         ny = z[c, 1] - x[k, 1]
         for i in range(4):
             x[k, i] += gain[i, 0] * nx + gain[i, 1] * ny
-        # Joseph form: (I - K H) P (I - K H)^T + K R K^T keeps P symmetric positive
+        # Joseph form: (I - K H) P (I - K H)^T + K R K^T keeps P symmetric positive.
+        # Written out (4 x 4): a matrix product here would call BLAS through SciPy, which
+        # is not a dependency of the core (a ROS 1 interpreter without SciPy crashed in it).
         A = np.eye(4)
         for i in range(4):
             A[i, 0] -= gain[i, 0]
             A[i, 1] -= gain[i, 1]
-        AP = A @ P[k]
-        newP = AP @ A.T + r2 * (gain @ gain.T)
+        AP = np.zeros((4, 4))
+        for i in range(4):
+            for j in range(4):
+                acc = 0.0
+                for m in range(4):
+                    acc += A[i, m] * P[k, m, j]
+                AP[i, j] = acc
+        newP = np.zeros((4, 4))
+        for i in range(4):
+            for j in range(4):
+                acc = r2 * (gain[i, 0] * gain[j, 0] + gain[i, 1] * gain[j, 1])
+                for m in range(4):
+                    acc += AP[i, m] * A[j, m]
+                newP[i, j] = acc
         for i in range(4):
             for j in range(4):
                 P[k, i, j] = 0.5 * (newP[i, j] + newP[j, i])
