@@ -410,6 +410,11 @@ class BackupController:
                 unseen = np.where(outside, np.maximum(unseen, clearance), unseen)
         return unseen, static, predicted
 
+    @staticmethod
+    def _observed_all(problem: Problem, u: np.ndarray, observed) -> bool:
+        P, _ = problem.predict(u)
+        return bool(observed(np.ascontiguousarray(P[FIRST_CONSTRAINED_STEP:, :2])).all())
+
     def _decide(self, problem: Problem, result: SolveResult, R: np.ndarray, cloud_size: int,
                 observed=None) -> Command:
         """The command from the solution (see docs/design.md, "Fallback policy").
@@ -425,6 +430,13 @@ class BackupController:
         u = result.inputs_mps
         brake = None
         if bool(np.all(np.isfinite(u))) and result.status is not SolveStatus.NOT_FINITE:
+            if (isinstance(self._solver, PenaltySolver) and result.max_violation_m <= tol
+                    and (observed is None or self._observed_all(problem, u, observed))):
+                # The compiled solver measured every constraint of this problem at its
+                # solution (cloud, moving obstacles, unknown-space points; steps >= 2):
+                # nothing to recompute (other backends are checked in full below).
+                status = CommandStatus.OPTIMAL if result.status is SolveStatus.CONVERGED else CommandStatus.SAFE_SUBOPTIMAL
+                return self._command(problem, result, u, status, R, cloud_size, "", float(result.max_violation_m))
             viol = self._violations(problem, u, observed)
             worst = float(max(v.max(initial=0.0) for v in viol))
             if worst <= tol:
