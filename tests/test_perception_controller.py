@@ -12,6 +12,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from pcmpc import BackupController, CommandStatus, ControllerConfig, LaserScan
+from pcmpc.perception.pipeline import OWN_POSITION_M
 from pcmpc.sim.lidar import Lidar
 from pcmpc.sim.plants import make_plant
 from pcmpc.sim.runner import run_closed_loop
@@ -125,9 +126,10 @@ def test_no_predicted_position_in_unseen_space(span_deg, heading, goal_bearing, 
     ctrl = BackupController(ControllerConfig())
     goal = 4.0 * np.array([math.cos(goal_bearing), math.sin(goal_bearing), 0.0])
     cmd = ctrl.step([0, 0, 0], goal, scan, position_m=[0, 0, 0], stamp_s=1.0)
-    rho = ctrl.config.perception.unknown_space.self_radius_m
+    # Only the vehicle's own position counts as observed without a beam (the self disc
+    # moves with the vehicle: counting it would allow creeping backwards).
     P = cmd.predicted_positions_m[:, :2]
-    inside = _observed(P, angle_min, inc, ranges, 8.0, rho + 1e-9)
+    inside = _observed(P, angle_min, inc, ranges, 8.0, OWN_POSITION_M)
     assert inside.all(), (cmd.status, P[~inside])
 
 
@@ -145,6 +147,6 @@ def test_recovery_at_a_wall_does_not_back_into_the_blind_sector():
     assert old.velocity_mps[0] < -0.5  # today: straight back, into the blind sector
     cmd = BackupController().step([0, 0, 0], [-3.0, 0.0, 0.0], scan, position_m=[0, 0, 0], stamp_s=0.0)
     P = cmd.predicted_positions_m[:, :2]
-    assert _observed(P, angle_min, inc, ranges, 10.0, 0.15 + 1e-9).all(), (cmd.status, P)
+    assert _observed(P, angle_min, inc, ranges, 10.0, OWN_POSITION_M).all(), (cmd.status, P)
     assert cmd.status in (CommandStatus.RECOVERY, CommandStatus.OPTIMAL, CommandStatus.SAFE_SUBOPTIMAL,
                           CommandStatus.FALLBACK)

@@ -14,6 +14,7 @@ import numba as nb
 import numpy as np
 
 from ._checks import finite_float, real_array
+from .hashgrid import net_mask
 
 __all__ = ["LaserScan", "scan_to_points", "as_cloud", "reduce_cloud"]
 
@@ -118,66 +119,6 @@ def _ranges_kernel(points, out):  # pragma: no cover - compiled
         out[i] = math.sqrt(points[i, 0] * points[i, 0] + points[i, 1] * points[i, 1])
 
 
-@nb.njit(cache=True, nogil=True)
-def _epsilon_net_kernel(points, spacing):  # pragma: no cover - compiled
-    """Greedy spacing-net in the given order: keep point i unless a kept point lies closer
-    than ``spacing``. Hash grid of cell = spacing, open addressing. Returns a bool mask."""
-    m = points.shape[0]
-    keep = np.zeros(m, dtype=np.bool_)
-    if m == 0:
-        return keep
-    cap = 16
-    while cap < 2 * m:
-        cap *= 2
-    mask = cap - 1
-    key_x = np.empty(cap, dtype=np.int64)
-    key_y = np.empty(cap, dtype=np.int64)
-    head = np.full(cap, -1, dtype=np.int64)
-    used = np.zeros(cap, dtype=np.bool_)
-    nxt = np.full(m, -1, dtype=np.int64)
-    inv = 1.0 / spacing
-    s2 = spacing * spacing
-    for i in range(m):
-        x = points[i, 0]
-        y = points[i, 1]
-        cx = np.int64(math.floor(x * inv))
-        cy = np.int64(math.floor(y * inv))
-        covered = False
-        for ddx in range(-1, 2):
-            if covered:
-                break
-            for ddy in range(-1, 2):
-                qx = cx + ddx
-                qy = cy + ddy
-                slot = ((qx * 73856093) ^ (qy * 19349663)) & mask
-                while used[slot] and not (key_x[slot] == qx and key_y[slot] == qy):
-                    slot = (slot + 1) & mask
-                if not used[slot]:
-                    continue
-                k = head[slot]
-                while k >= 0:
-                    dx = x - points[k, 0]
-                    dy = y - points[k, 1]
-                    if dx * dx + dy * dy < s2:
-                        covered = True
-                        break
-                    k = nxt[k]
-                if covered:
-                    break
-        if not covered:
-            keep[i] = True
-            slot = ((cx * 73856093) ^ (cy * 19349663)) & mask
-            while used[slot] and not (key_x[slot] == cx and key_y[slot] == cy):
-                slot = (slot + 1) & mask
-            if not used[slot]:
-                used[slot] = True
-                key_x[slot] = cx
-                key_y[slot] = cy
-            nxt[i] = head[slot]
-            head[slot] = i
-    return keep
-
-
 def reduce_cloud(points: np.ndarray, max_range_m: float, spacing_m: float) -> tuple[np.ndarray, np.ndarray]:
     """Cull and thin a cloud, sorted by range; returns (points (K, 2), ranges (K,)).
 
@@ -200,6 +141,6 @@ def reduce_cloud(points: np.ndarray, max_range_m: float, spacing_m: float) -> tu
     order = np.argsort(ranges, kind="stable")
     pts, ranges = np.ascontiguousarray(pts[order]), ranges[order]
     if spacing_m > 0.0 and pts.shape[0] > 1:
-        keep = _epsilon_net_kernel(pts, float(spacing_m))
+        keep, _ = net_mask(pts, float(spacing_m), 0)
         pts, ranges = np.ascontiguousarray(pts[keep]), ranges[keep]
     return pts, ranges

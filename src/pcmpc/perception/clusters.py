@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from ._grid import cluster_stats, components
+from ..hashgrid import cluster_stats, components
 from ._validate import points_2d, positive_float
 
 __all__ = ["Clusters", "segment"]

@@ -147,17 +147,18 @@ class UnknownSpaceConfig:
       keeps from every boundary point (m). By the crossing guarantee (perception.observed),
       consecutive predicted positions less than 2 (d_u - spacing / 2) apart cannot cross the
       boundary: with the default spacing 0.1 m, d_u = 0.15 m allows 0.2 m per step, more
-      than T_s |v|_max = 0.1 s * 1.41 m/s. The self disc must not be larger than the
-      clearance (self_radius_m <= clearance_m): the disc moves with the vehicle, and a disc
-      larger than d_u would let every step plan (self_radius_m - d_u) further into unseen
-      space and the vehicle creep backwards into it; with self_radius_m = d_u a vehicle
-      at rest sits exactly at the clearance of its own disc's arc and may move only into
-      observed space.
+      than T_s |v|_max = 0.1 s * 1.41 m/s. The self disc must be at least the clearance
+      (the vehicle at rest must not start inside the clearance of its own disc's arc), and
+      larger so that a narrow field of view lets it move off the sensor's apex (an 87°
+      wedge is narrower than 2 d_u within 0.22 m of the sensor). The disc moves with the
+      vehicle, so the solver may plan up to self_radius_m - d_u into unseen space behind
+      it: the controller's side-aware check refuses every such prediction (it tests the
+      sensor-observed union alone, without the disc), so the vehicle never creeps back.
     """
 
     unknown: UnknownSpace = UnknownSpace.AUTO
     boundary_spacing_m: float = 0.1
-    self_radius_m: float = 0.15
+    self_radius_m: float = 0.3
     max_distance_m: float = 6.0
     clearance_m: float = 0.15
 
@@ -171,10 +172,9 @@ class UnknownSpaceConfig:
         if self.clearance_m <= 0.5 * self.boundary_spacing_m:
             raise ValueError(f"{o}.clearance_m ({self.clearance_m}) must exceed half of {o}.boundary_spacing_m "
                              f"({self.boundary_spacing_m}): points that far apart leave gaps to cross")
-        if self.self_radius_m > self.clearance_m:
-            raise ValueError(f"{o}.self_radius_m ({self.self_radius_m}) must be <= {o}.clearance_m "
-                             f"({self.clearance_m}): a self disc larger than the clearance lets the vehicle "
-                             f"creep into unseen space")
+        if self.self_radius_m < self.clearance_m:
+            raise ValueError(f"{o}.self_radius_m ({self.self_radius_m}) must be >= {o}.clearance_m "
+                             f"({self.clearance_m}): the vehicle would start inside its own disc's clearance")
 
 
 _SECTIONS = {

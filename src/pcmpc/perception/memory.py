@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 
 from ..cloud import reduce_cloud
-from ._grid import covered_by, refresh
+from ..hashgrid import covered_by, refresh
 from ._validate import points_2d, positive_float, stamp
 from .config import MemoryConfig
 from .types import Pose2D

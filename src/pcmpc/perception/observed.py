@@ -41,7 +41,7 @@ import numpy as np
 
 from ..cloud import LaserScan
 from . import _region_kernels as K
-from ._grid import net_mask
+from ..hashgrid import net_mask
 from ._validate import points_2d, positive_float, stamp
 from .config import MemoryConfig, UnknownSpaceConfig
 from .types import FULL_CIRCLE_SLACK_RAD, TWO_PI, FieldOfView, Measurement, Pose2D

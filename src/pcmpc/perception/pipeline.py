@@ -53,7 +53,11 @@ from .observed import ObservedMemory, ObservedRegion
 from .tracker import Tracker
 from .types import Measurement, Pose2D
 
-__all__ = ["Perception", "Scene", "TrackedObstacle", "SEEN_AGAIN_TOLERANCE_M"]
+__all__ = ["Perception", "Scene", "TrackedObstacle", "SEEN_AGAIN_TOLERANCE_M", "OWN_POSITION_M"]
+
+#: how far from the vehicle's current position a predicted position counts as observed
+#: without a sensor having seen it (rounding of a prediction at rest), m
+OWN_POSITION_M = 1e-6
 
 #: a remembered point counts as seen again when its beam's return is at most this (plus the
 #: memory spacing) nearer than the point: it then lies on the surface the scan sees now, or
@@ -301,13 +305,17 @@ class Perception:
         if self._avoid:
             unknown = np.ascontiguousarray(self._regions.boundary_points(pose_now))
         regions = self._regions
-        rho = us.self_radius_m
         avoid = self._avoid
 
         def observed(points_body: np.ndarray) -> np.ndarray:
+            # The sensor-observed union alone: the self disc (which the boundary points
+            # close the region around, so the vehicle does not start on the boundary) moves
+            # with the vehicle; counting it here would let each step plan a little further
+            # into unseen space behind the vehicle. Only the vehicle's own position (to
+            # rounding) is taken as observed without a sensor having seen it.
             if not avoid:
                 return np.ones(np.asarray(points_body).shape[0], dtype=bool)
-            return regions.contains(points_body, pose_now, rho)
+            return regions.contains(points_body, pose_now, OWN_POSITION_M)
 
         return Scene(
             static_m=np.ascontiguousarray(static),

@@ -1,10 +1,7 @@
-"""A compiled hash grid over 2D points (cell = the query radius) and what perception
-builds on it: index-preserving spacing nets, "any point within r" queries, and Euclidean
-connected components. Expected O(1) per query for bounded point density.
-
-pcmpc.cloud.reduce_cloud has its own net kernel; it reorders the points by range and
-returns no indices, which the boundary union (normals ride along) and the clusters need.
-"""
+"""A compiled hash grid over 2D points (cell = the query radius) and what is built on it:
+index-preserving spacing nets (the cloud reduction's and perception's), "any point within
+r" queries, and Euclidean connected components. Expected O(1) per query for bounded point
+density."""
 
 from __future__ import annotations
 
