@@ -92,6 +92,10 @@ class RunConfig:
     yaw: where the vehicle goes if it follows the prediction; no spurious entries from
     estimate noise). stamped: pass the stamps to ``controller.step`` (None: when its
     signature accepts ``stamp_s``, ``odometry_stamp_s`` and ``now_s``).
+    stamp_on_arrival: pass the scan's arrival time (its measurement time plus
+    scan_latency_s) as ``stamp_s`` instead of its measurement time, as a driver that stamps
+    on receipt would: the controller then takes a late scan as current (no latency
+    compensation). Default False; for benchmarks of what the compensation buys.
     """
 
     duration_s: float = 30.0
@@ -113,6 +117,7 @@ class RunConfig:
     unseen_check_frame: str = "estimate"
     stamped: bool | None = None
     stop_at_goal: bool = True
+    stamp_on_arrival: bool = False
 
     def __post_init__(self) -> None:
         for name in ("duration_s", "goal_tolerance_m", "body_radius_m"):
@@ -362,7 +367,8 @@ def run_closed_loop(
         kwargs: dict[str, Any] = {"position_m": p_est, "yaw_rad": yaw_est}
         cloud_in = used.controller_input
         if stamped:
-            kwargs.update(stamp_s=used.time_s, odometry_stamp_s=t, now_s=t)
+            stamp = used.time_s + latency if cfg.stamp_on_arrival else used.time_s
+            kwargs.update(stamp_s=stamp, odometry_stamp_s=t, now_s=t)
             if mount is not None:
                 # The sensor-frame scan with its mount: the controller keeps the field of view.
                 cloud_in, kwargs["sensor_pose"] = used.scan, mount
