@@ -1,0 +1,209 @@
+"""What the issue-12 benchmarks share (``people.py``, ``partial_fov.py``, ``memory.py``,
+``latency.py``, ``step_cost.py``): the controller variants compared side by side, one
+closed-loop run turned into a JSON-ready record, the process pool with its progress bar,
+the header every table carries (machine, command, commit, date) and small statistics.
+
+Clearance convention. The RunLog's ``moving_clearance_m`` is the gap between the body
+disc and the walker's disc (centre distance - walker radius - body radius). The safety
+distance d_s = 0.7 m is about the distance from the vehicle *centre* to an obstacle's
+*surface* (the lidar measures it), so the records here add the body radius back:
+``clearance = moving_clearance_m + body_radius_m`` (and ``min_true_distance_m`` for static
+geometry, which already is centre to surface). A contact is a clearance below the body
+radius.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import subprocess
+import sys
+import warnings
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+from typing import Any, Callable, Iterable, Sequence
+
+import numpy as np
+
+from _common import command_line, machine_line, progress  # noqa: E402  (bench/ is on sys.path)
+
+ROOT = Path(__file__).resolve().parent.parent
+
+#: controller variants: name -> ControllerConfig overrides (plain data, so tasks pickle)
+VARIANTS: dict[str, dict] = {
+    "on": {},  # perception on (the default): tracking, memory, unknown space
+    "off": {"perception": {"enabled": False}},  # today's behaviour
+    "memory off": {"perception": {"memory": {"memory_s": 0.0}}},
+}
+
+#: walkers counted against the target move at most 1.5 x the per-axis input limit (1 m/s)
+SPEED_FACTOR = 1.5
+
+
+def controller_config(variant: str, **solver):
+    from pcmpc import ControllerConfig
+
+    overrides = dict(VARIANTS[variant])
+    if solver:
+        overrides["solver"] = solver
+    return ControllerConfig(**overrides)
+
+
+def simulate(world, variant: str, plant_name: str, lidar_config, waypoints, start_m, run_config, *,
+             start_yaw_rad: float = 0.0, seed: int = 0, name: str = "", controller=None):
+    """One closed-loop run; returns (RunLog, BackupController)."""
+    from pcmpc import BackupController
+    from pcmpc.sim.lidar import Lidar
+    from pcmpc.sim.plants import make_plant
+    from pcmpc.sim.runner import run_closed_loop
+
+    ctrl = controller if controller is not None else BackupController(controller_config(variant))
+    plant = make_plant(plant_name, ctrl.config.model)
+    lidar = Lidar(lidar_config, np.random.default_rng(seed))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        log = run_closed_loop(world, ctrl, plant, lidar, waypoints, start_m, run_config,
+                              start_yaw_rad=start_yaw_rad, name=name)
+    return log, ctrl
+
+
+def walker_speeds(world, times_s: np.ndarray, height_m: float) -> np.ndarray:
+    """(K, M) speed of every moving obstacle at every step time (m/s), central difference
+    over +-0.05 s (exact for the constant-velocity and piecewise-linear paths, except at a
+    waypoint); nan while absent."""
+    m = len(world.moving)
+    out = np.full((times_s.size, m), np.nan)
+    h = 0.05
+    for k, t in enumerate(times_s):
+        a, pa = world.moving.poses_at(float(t) - h, height_m)
+        b, pb = world.moving.poses_at(float(t) + h, height_m)
+        s = np.hypot(*(b[:, :2] - a[:, :2]).T) / (2 * h)
+        out[k] = np.where(pa & pb, s, np.nan)
+    return out
+
+
+def base_record(log, **extra) -> dict[str, Any]:
+    """The fields every benchmark records of a run (JSON-ready)."""
+    from pcmpc.sim.metrics import run_metrics
+
+    m = run_metrics(log)
+    steps = max(log.steps, 1)
+    counts = m["status_counts"]
+    rec = {
+        **extra,
+        "plant": log.plant,
+        "termination": m["termination"],
+        "reached": m["reached"],
+        "steps": log.steps,
+        "collisions": m["collisions"],
+        "contacts": m["contacts"],
+        "unseen_entries": m["unseen_entries"],
+        "steps_with_unseen_entries": m["steps_with_unseen_entries"],
+        "min_static_clearance_m": m["min_true_distance_m"],  # centre to static surface
+        "fallback_rate": counts.get("fallback", 0) / steps,
+        "recovery_rate": counts.get("recovery", 0) / steps,
+        "solve_median_ms": float(np.median(log.solve_time_s) * 1e3) if log.steps else None,
+        "final_distance_to_goal_m": m["final_distance_to_goal_m"],
+        "max_scan_age_s": m["max_scan_age_s"],
+        "safety_distance_m": log.safety_distance_m,
+    }
+    return rec
+
+
+def moving_record(log, speed_limit_mps: float) -> dict[str, Any]:
+    """Clearance (centre to walker surface, m) split by walker speed: ``clear_slow_m``
+    over (step, walker) pairs with the walker at most ``speed_limit_mps`` fast at that
+    step, ``clear_fast_m`` over the faster ones (None when there were none)."""
+    if not log.steps or not log.moving_clearance_m.size:
+        return {"clear_slow_m": None, "clear_fast_m": None, "max_walker_speed_mps": None}
+    clear = log.moving_clearance_m + log.body_radius_m
+    speed = walker_speeds(log.world, log.time_s, float(np.median(log.position_m[:, 2])))
+    slow = np.isfinite(clear) & (speed <= speed_limit_mps + 1e-9)
+    fast = np.isfinite(clear) & (speed > speed_limit_mps + 1e-9)
+    pick = lambda mask: float(clear[mask].min()) if mask.any() else None  # noqa: E731
+    return {"clear_slow_m": pick(slow), "clear_fast_m": pick(fast),
+            "max_walker_speed_mps": float(np.nanmax(speed)) if np.isfinite(speed).any() else None}
+
+
+def run_pool(fn: Callable[[Any], dict], tasks: Sequence, jobs: int, desc: str) -> list[dict]:
+    """fn over tasks in a process pool of ``jobs`` workers (1: in this process), in order,
+    with a progress bar on stderr."""
+    bar = progress(len(tasks), desc, unit="run")
+    out: list[dict] = []
+    try:
+        if jobs <= 1:
+            for t in tasks:
+                out.append(fn(t))
+                bar.update()
+        else:
+            with ProcessPoolExecutor(max_workers=jobs) as pool:
+                for r in pool.map(fn, tasks, chunksize=1):
+                    out.append(r)
+                    bar.update()
+    finally:
+        bar.close()
+    return out
+
+
+def write_json(path: str | None, records: Iterable[dict]) -> None:
+    if path:
+        with open(path, "w") as fh:
+            for r in records:
+                fh.write(json.dumps(r) + "\n")
+
+
+def commit() -> str:
+    try:
+        sha = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "--short", "HEAD"], capture_output=True,
+                             text=True, check=True).stdout.strip()
+        dirty = subprocess.run(["git", "-C", str(ROOT), "status", "--porcelain", "--untracked-files=no"],
+                               capture_output=True, text=True, check=True).stdout.strip()
+        return sha + ("+dirty" if dirty else "")
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
+
+
+def header(title: str, argv, wall_s: float | None = None) -> str:
+    wall = f"; {wall_s:.0f} s wall" if wall_s is not None else ""
+    return (f"# {title}\n\nmachine: {machine_line()}  \ncommand: `{command_line(argv)}`  \n"
+            f"commit: {commit()}{wall}\n")
+
+
+def default_jobs() -> int:
+    return min(2, os.cpu_count() or 1)
+
+
+def fmt(x, digits: int = 3) -> str:
+    if x is None or (isinstance(x, float) and not math.isfinite(x)):
+        return "–"
+    return f"{x:.{digits}f}"
+
+
+def values(rs: Sequence[dict], key: str) -> np.ndarray:
+    """The non-None values of ``key`` over the records, as floats."""
+    return np.array([r[key] for r in rs if r.get(key) is not None], dtype=float)
+
+
+def dist(xs: np.ndarray) -> str:
+    """'min / p1 / median' of per-run values (m)."""
+    if xs.size == 0:
+        return "–"
+    return f"{xs.min():.3f} / {np.percentile(xs, 1):.3f} / {np.median(xs):.3f}"
+
+
+def pair(on: str, off: str) -> str:
+    return f"{on} \\| {off}"
+
+
+def argmin_seed(rs: Sequence[dict], key: str) -> str:
+    """'value (seed s)' of the run with the smallest ``key``."""
+    rs = [r for r in rs if r.get(key) is not None]
+    if not rs:
+        return "–"
+    r = min(rs, key=lambda r: r[key])
+    return f"{r[key]:.3f} (seed {r['seed']})"
+
+
+def eprint(*a) -> None:
+    print(*a, file=sys.stderr)
