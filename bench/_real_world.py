@@ -35,6 +35,10 @@ VARIANTS: dict[str, dict] = {
     "on": {},  # perception on (the default): tracking, memory, unknown space
     "off": {"perception": {"enabled": False}},  # today's behaviour
     "memory off": {"perception": {"memory": {"memory_s": 0.0}}},
+    # unknown space taken as free: what the memory alone does (no refusal to enter unseen space)
+    "on, unknown free": {"perception": {"unknown_space": {"unknown": "free"}}},
+    "memory off, unknown free": {"perception": {"memory": {"memory_s": 0.0}, "unknown_space": {"unknown": "free"}}},
+    "memory 8 s, unknown free": {"perception": {"memory": {"memory_s": 8.0}, "unknown_space": {"unknown": "free"}}},
 }
 
 #: walkers counted against the target move at most 1.5 x the per-axis input limit (1 m/s)
@@ -105,6 +109,7 @@ def base_record(log, **extra) -> dict[str, Any]:
         "recovery_rate": counts.get("recovery", 0) / steps,
         "solve_median_ms": float(np.median(log.solve_time_s) * 1e3) if log.steps else None,
         "final_distance_to_goal_m": m["final_distance_to_goal_m"],
+        "final_position_m": [round(float(x), 3) for x in log.final_position_m],
         "max_scan_age_s": m["max_scan_age_s"],
         "safety_distance_m": log.safety_distance_m,
     }
@@ -166,7 +171,8 @@ def commit() -> str:
 
 def header(title: str, argv, wall_s: float | None = None) -> str:
     wall = f"; {wall_s:.0f} s wall" if wall_s is not None else ""
-    return (f"# {title}\n\nmachine: {machine_line()}  \ncommand: `{command_line(argv)}`  \n"
+    load = "load average %.2f %.2f %.2f (1, 5, 15 min, other work included)" % os.getloadavg()
+    return (f"# {title}\n\nmachine: {machine_line()}; {load}  \ncommand: `{command_line(argv)}`  \n"
             f"commit: {commit()}{wall}\n")
 
 
