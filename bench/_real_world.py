@@ -127,8 +127,16 @@ def moving_record(log, speed_limit_mps: float) -> dict[str, Any]:
     slow = np.isfinite(clear) & (speed <= speed_limit_mps + 1e-9)
     fast = np.isfinite(clear) & (speed > speed_limit_mps + 1e-9)
     pick = lambda mask: float(clear[mask].min()) if mask.any() else None  # noqa: E731
+    # The closest approach of the run (a collision run ends there): who, how fast, what the
+    # controller was doing; for the analysis of failures.
+    k, j = np.unravel_index(int(np.argmin(np.where(np.isfinite(clear), clear, np.inf))), clear.shape)
     return {"clear_slow_m": pick(slow), "clear_fast_m": pick(fast),
-            "max_walker_speed_mps": float(np.nanmax(speed)) if np.isfinite(speed).any() else None}
+            "max_walker_speed_mps": float(np.nanmax(speed)) if np.isfinite(speed).any() else None,
+            "closest": {"time_s": float(log.time_s[k]), "walker": log.moving_names[j],
+                        "clearance_m": float(clear[k, j]), "walker_speed_mps": float(speed[k, j]),
+                        "vehicle_speed_mps": float(np.linalg.norm(log.velocity_mps[k, :2])),
+                        "status": log.status[k],
+                        "walkers_within_1m": int((clear[k] < 1.0).sum())}}
 
 
 def run_pool(fn: Callable[[Any], dict], tasks: Sequence, jobs: int, desc: str) -> list[dict]:

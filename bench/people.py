@@ -136,8 +136,8 @@ def table(results: list[dict], plants, sets) -> list[str]:
     if fast:
         out += ["", f"Walkers faster than {results[0]['speed_limit_mps']:.1f} m/s (not counted above): "
                 "per run the minimum clearance to them.", "",
-                "| plant | set | runs with such a walker | runs with contact | clearance min / p1 / median, on (m) | "
-                "clearance min / p1 / median, off (m) | fastest walker (m/s) |",
+                "| plant | set | runs with such a walker | runs whose contact was with one | "
+                "clearance min / p1 / median, on (m) | clearance min / p1 / median, off (m) | fastest walker (m/s) |",
                 "| --- | --- | --- | --- | --- | --- | --- |"]
         for plant in plants:
             for s in sets:
@@ -146,7 +146,8 @@ def table(results: list[dict], plants, sets) -> list[str]:
                 off = [r for r in sel if r["variant"] == "off"]
                 if not on and not off:
                     continue
-                contact = lambda rs: sum(r["clear_fast_m"] < BODY_M for r in rs)  # noqa: E731
+                contact = lambda rs: sum(r["collisions"] > 0 and r["closest"]["walker_speed_mps"] > r["speed_limit_mps"]  # noqa: E731
+                                         for r in rs)
                 out.append(f"| {plant} | {s} | {pair(len(on), len(off))} | {pair(contact(on), contact(off))} | "
                            f"{dist(values(on, 'clear_fast_m'))} | {dist(values(off, 'clear_fast_m'))} | "
                            f"{max(values(sel, 'max_walker_speed_mps')):.2f} |")
