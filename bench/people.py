@@ -27,6 +27,7 @@ people are reported apart. Prints Markdown tables; --json writes one line per ru
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import time
 from pathlib import Path
@@ -182,8 +183,10 @@ def figure(results: list[dict], path: str, pedestrians: str) -> None:
     ax.axvline(d_s, color="tab:red", lw=1.0)
     ax.axvline(d_s - 0.05, color="tab:red", lw=1.0, ls=":")
     ax.axvline(BODY_M, color="black", lw=1.0)
-    ax.text(d_s, 0.02, " d_s", color="tab:red")
-    ax.text(BODY_M, 0.02, " contact", color="black")
+    ax.text(d_s, 0.55, " d_s", color="tab:red")
+    ax.text(d_s - 0.05, 0.48, "d_s − 5 cm ", color="tab:red", ha="right")
+    ax.text(BODY_M, 0.62, " contact\n (body radius)", color="black")
+    ax.set_xlim(0.2, 2.0)
     ax.set_xlabel("minimum clearance of a run, vehicle centre to walker surface (m)")
     ax.set_ylabel("fraction of runs")
     ax.set_title("All people sets, walkers ≤ 1.5 m/s\n(a run that collides ends at the contact)")
@@ -232,6 +235,8 @@ def main(argv=None) -> int:
     ap.add_argument("--jobs", type=int, default=default_jobs())
     ap.add_argument("--json", metavar="FILE", help="write one JSON line per run")
     ap.add_argument("--figure", metavar="PNG", help="also draw the clearance figure")
+    ap.add_argument("--from-json", metavar="FILE", help="print the tables (and draw the figure) of runs stored "
+                    "with --json instead of running them")
     args = ap.parse_args(argv)
     sets = list(args.sets)
     if "zara01" in sets and not Path(args.pedestrians).is_file():
@@ -240,10 +245,17 @@ def main(argv=None) -> int:
     tasks = [(s, i, p, v, args.pedestrians) for p in args.plants for s in sets for i in range(args.runs)
              for v in ("on", "off")]
     t0 = time.perf_counter()
-    results = run_pool(one_run, tasks, args.jobs, "people")
+    if args.from_json:
+        with open(args.from_json) as fh:
+            results = [json.loads(line) for line in fh]
+        sets = [s for s in sets if any(r["set"] == s for r in results)]
+        runs = max(r["seed"] for r in results) + 1
+    else:
+        results = run_pool(one_run, tasks, args.jobs, "people")
+        runs = args.runs
     wall = time.perf_counter() - t0
     write_json(args.json, results)
-    print(header(f"People: walkers and crowds around a vehicle holding a set-point ({args.runs} runs per set)",
+    print(header(f"People: walkers and crowds around a vehicle holding a set-point ({runs} runs per set)",
                  argv, wall))
     print("\n".join(table(results, args.plants, sets)))
     if args.figure:
