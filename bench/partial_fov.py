@@ -54,23 +54,24 @@ def one_run(task) -> dict:
                           start_yaw_rad=sc.start_yaw_rad, seed=0)
         expect = resolve_scenario(world_set).expect
     return {"set": world_set, "seed": seed, "sensor": sensor, "variant": variant, "expect": expect,
-            **base_record(log)}
+            **base_record(log)}  # base_record has final_position_m: where a STUCK run stopped
 
 
-def table(results: list[dict], rows: list[tuple[str, str, str]]) -> list[str]:
+def table(results: list[dict], rows: list[tuple[str, str, str]], variants=("on", "off")) -> list[str]:
     d_s = results[0]["safety_distance_m"]
+    left, right = variants
     out = [
-        f"Each cell: perception on \\| off. Clearance: vehicle centre to the static surface, d_s = {d_s} m. "
+        f"Each cell: variant {left} \\| {right} (bench/_real_world.VARIANTS). Clearance: vehicle centre to the static surface, d_s = {d_s} m. "
         "unseen: runs with any predicted position outside the truly observed space / entries summed over runs.",
         "",
         "| plant | worlds | sensor | runs | reached | stuck | timeout | collisions (runs) | unseen: runs / entries | "
-        "min clearance (m) | runs < d_s − 1 cm | median solve (ms) | smallest clearance, on |",
+        "min clearance (m) | runs < d_s − 1 cm | median solve (ms) | smallest clearance, left |",
         "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
     for plant, world_set, sensor in rows:
         sel = [r for r in results if r["plant"].startswith(plant[:5]) and r["set"] == world_set and r["sensor"] == sensor]
-        on = [r for r in sel if r["variant"] == "on"]
-        off = [r for r in sel if r["variant"] == "off"]
+        on = [r for r in sel if r["variant"] == left]
+        off = [r for r in sel if r["variant"] == right]
         if not on:
             continue
         term = lambda rs, t: sum(r["termination"] == t for r in rs)  # noqa: E731
@@ -97,23 +98,25 @@ def main(argv=None) -> int:
     ap.add_argument("--sensors", nargs="+", default=list(SENSORS), choices=list(SENSORS))
     ap.add_argument("--jobs", type=int, default=default_jobs())
     ap.add_argument("--json", metavar="FILE", help="write one JSON line per run")
+    ap.add_argument("--variants", nargs=2, default=["on", "off"], metavar=("LEFT", "RIGHT"),
+                    help="the two controller variants compared (bench/_real_world.VARIANTS; default on off)")
     args = ap.parse_args(argv)
     tasks, rows = [], []
     for plant in args.paper_plants:
         for name in ("A", "B", "C"):
             for sensor in args.sensors:
                 rows.append((plant, name, sensor))
-                tasks += [(name, 0, sensor, plant, v) for v in ("on", "off")]
+                tasks += [(name, 0, sensor, plant, v) for v in args.variants]
     for plant in args.random_plants:
         for sensor in args.sensors:
             rows.append((plant, "random", sensor))
-            tasks += [("random", s, sensor, plant, v) for s in range(args.worlds) for v in ("on", "off")]
+            tasks += [("random", s, sensor, plant, v) for s in range(args.worlds) for v in args.variants]
     t0 = time.perf_counter()
     results = run_pool(one_run, tasks, args.jobs, "partial FOV")
     wall = time.perf_counter() - t0
     write_json(args.json, results)
     print(header(f"Partial field of view: paper scenarios and {args.worlds} random worlds", argv, wall))
-    print("\n".join(table(results, rows)))
+    print("\n".join(table(results, rows, args.variants)))
     return 0
 
 
