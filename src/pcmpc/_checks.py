@@ -12,8 +12,8 @@ from typing import Any
 import numpy as np
 import yaml
 
-__all__ = ["finite_float", "positive_float", "int_at_least", "choice", "real_array", "vector", "read_yaml",
-           "to_plain", "dataclass_from_dict"]
+__all__ = ["finite_float", "positive_float", "int_at_least", "choice", "real_array", "vector", "points_2d",
+           "read_yaml", "to_plain", "dataclass_from_dict", "load_yaml_config", "save_yaml_config"]
 
 
 def finite_float(name: str, value: Any) -> float:
@@ -118,3 +118,34 @@ def read_yaml(path: str | Path, what: str) -> Any:
         return yaml.safe_load(text)
     except yaml.YAMLError as exc:
         raise ValueError(f"{path}: not valid YAML ({exc})") from None
+
+
+def points_2d(name: str, value: Any, hint: str = "") -> np.ndarray:
+    """A finite (P, 2) float64 C-contiguous array (P may be 0); (P, 3) keeps x, y. ``hint``
+    is appended to the message about non-finite points (what the caller should do)."""
+    arr = real_array(name, value)
+    if arr.size == 0:
+        return np.zeros((0, 2))
+    if arr.ndim != 2 or arr.shape[1] not in (2, 3):
+        raise ValueError(f"{name} must have shape (P, 2) or (P, 3), got shape {arr.shape}")
+    arr = arr[:, :2]
+    if not np.all(np.isfinite(arr)):
+        bad = int(np.count_nonzero(~np.isfinite(arr).all(axis=1)))
+        raise ValueError(f"{name} has {bad} point(s) with NaN or inf coordinates{hint}")
+    return np.ascontiguousarray(arr, dtype=float)
+
+
+def load_yaml_config(path: str | Path, what: str, from_dict) -> Any:
+    """``from_dict(data)`` of a YAML file (an empty file means all defaults); ValueError
+    names the file on unreadable YAML or invalid values."""
+    path = Path(path)
+    data = read_yaml(path, what)
+    try:
+        return from_dict({} if data is None else data)
+    except ValueError as exc:
+        raise ValueError(f"{path}: {exc}") from None
+
+
+def save_yaml_config(config: Any, path: str | Path) -> None:
+    """Write a config's ``to_dict()`` as YAML (round-trips through load_yaml_config)."""
+    Path(path).write_text(yaml.safe_dump(config.to_dict(), sort_keys=False))

@@ -13,7 +13,7 @@ from typing import Any
 import numba as nb
 import numpy as np
 
-from ._checks import finite_float, real_array
+from ._checks import finite_float, points_2d, real_array
 from .hashgrid import net_mask
 
 __all__ = ["LaserScan", "scan_to_points", "as_cloud", "reduce_cloud"]
@@ -96,16 +96,7 @@ def as_cloud(points: Any, name: str = "cloud") -> np.ndarray:
     """
     if isinstance(points, LaserScan):
         return scan_to_points(points)
-    arr = real_array(name, points)
-    if arr.size == 0:
-        return np.zeros((0, 2))
-    if arr.ndim != 2 or arr.shape[1] not in (2, 3):
-        raise ValueError(f"{name} must have shape (P, 2) or (P, 3), got shape {arr.shape}")
-    arr = arr[:, :2]
-    if not np.all(np.isfinite(arr)):
-        bad = int(np.count_nonzero(~np.isfinite(arr).all(axis=1)))
-        raise ValueError(f"{name} has {bad} point(s) with NaN or inf coordinates; drop them first")
-    return np.ascontiguousarray(arr, dtype=float)
+    return points_2d(name, points, "; drop them first")
 
 
 # ---------------------------------------------------------------------------------------

@@ -11,22 +11,21 @@ from __future__ import annotations
 import dataclasses
 import enum
 import functools
-import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 
 from ._checks import (
     choice,
     dataclass_from_dict,
     finite_float,
     int_at_least,
+    load_yaml_config,
     positive_float,
-    read_yaml,
     real_array,
+    save_yaml_config,
     to_plain,
     vector,
 )
@@ -392,16 +391,9 @@ def load_config(path: str | Path) -> ControllerConfig:
 
     Raises ValueError naming the file on unreadable YAML or invalid values.
     """
-    path = Path(path)
-    data = read_yaml(path, "config")
-    if data is None:
-        data = {}
-    try:
-        return ControllerConfig.from_dict(data)
-    except ValueError as exc:
-        raise ValueError(f"{path}: {exc}") from None
+    return load_yaml_config(path, "config", ControllerConfig.from_dict)
 
 
 def save_config(config: ControllerConfig, path: str | Path) -> None:
     """Write a ControllerConfig as YAML (round-trips through load_config)."""
-    Path(path).write_text(yaml.safe_dump(config.to_dict(), sort_keys=False))
+    save_yaml_config(config, path)

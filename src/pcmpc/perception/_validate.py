@@ -2,15 +2,13 @@
 
 from __future__ import annotations
 
-import enum
 import math
 from typing import Any
 
-import numpy as np
+from .._checks import choice, finite_float, int_at_least, points_2d, positive_float, real_array
 
-from .._checks import choice, finite_float, int_at_least, positive_float, real_array
-
-__all__ = ["real", "finite_float", "positive_float", "int_at_least", "choice", "stamp", "points_2d", "fraction"]
+__all__ = ["real", "real_array", "finite_float", "positive_float", "int_at_least", "choice", "stamp", "points_2d",
+           "fraction"]
 
 
 def fraction(name: str, value: Any) -> float:
@@ -36,17 +34,3 @@ def stamp(name: str, value: Any) -> float:
     if math.isnan(out):  # pragma: no cover - finite_float refuses NaN already
         raise ValueError(f"{name} must not be NaN")
     return out
-
-
-def points_2d(name: str, value: Any) -> np.ndarray:
-    """A finite (P, 2) float64 C-contiguous array (P may be 0); (P, 3) keeps x, y."""
-    arr = real_array(name, value)
-    if arr.size == 0:
-        return np.zeros((0, 2))
-    if arr.ndim != 2 or arr.shape[1] not in (2, 3):
-        raise ValueError(f"{name} must have shape (P, 2) or (P, 3), got shape {arr.shape}")
-    arr = arr[:, :2]
-    if not np.all(np.isfinite(arr)):
-        bad = int(np.count_nonzero(~np.isfinite(arr).all(axis=1)))
-        raise ValueError(f"{name} has {bad} point(s) with NaN or inf coordinates")
-    return np.ascontiguousarray(arr, dtype=float)

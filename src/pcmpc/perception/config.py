@@ -14,9 +14,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 
-from .._checks import dataclass_from_dict, read_yaml, to_plain
+from .._checks import dataclass_from_dict, load_yaml_config, save_yaml_config, to_plain
 from ._validate import choice, int_at_least, positive_float
 from .types import FieldOfView
 
@@ -238,15 +237,9 @@ _from_dict = dataclass_from_dict
 
 def load_perception_config(path: str | Path) -> PerceptionConfig:
     """Read a PerceptionConfig from YAML (missing keys take defaults); ValueError names the file."""
-    path = Path(path)
-    data = read_yaml(path, "perception config")
-    try:
-        return PerceptionConfig.from_dict(data)
-    except ValueError as exc:
-        raise ValueError(f"{path}: {exc}") from None
+    return load_yaml_config(path, "perception config", PerceptionConfig.from_dict)
 
 
 def save_perception_config(config: PerceptionConfig, path: str | Path) -> None:
     """Write a PerceptionConfig as YAML (round-trips through load_perception_config)."""
-    Path(path).write_text(yaml.safe_dump(config.to_dict(), sort_keys=False))
-
+    save_yaml_config(config, path)

@@ -60,4 +60,5 @@ __all__ = [
     "summarize",
     "plot_replay",
     "CARMEN_NO_RETURN_M",
+    "write_steps_csv",
 ]
