@@ -25,7 +25,7 @@ __all__ = ["main"]
 # ``add_arguments(parser)`` and ``run(args) -> int`` and keeps its heavy imports inside
 # ``run``, so that ``pcmpc --help`` stays fast.
 _PLUGIN_COMMANDS = (
-    ("replay", "pcmpc.replay", "run the controller over recorded scans (ROS 1/2 bags, CARMEN logs)"),
+    ("replay", "pcmpc.cli.replay", "run the controller over recorded scans (ROS 1/2 bags, CARMEN logs)"),
     ("bench-worlds", "pcmpc.cli.bench_worlds", "run many worlds (BARN, maps, SDF) in parallel and summarise"),
 )
 

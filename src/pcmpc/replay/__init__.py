@@ -32,15 +32,14 @@ wherever the recorded path passes close to obstacles.
 Modules: :mod:`~pcmpc.replay.frames` (the Frame every reader yields, ReplayError),
 :mod:`~pcmpc.replay.carmen` and :mod:`~pcmpc.replay.bags` (the readers),
 :mod:`~pcmpc.replay.sources` (format detection), :mod:`~pcmpc.replay.loop` (the replay),
-:mod:`~pcmpc.replay.report` (summary, CSV, figures), :mod:`~pcmpc.replay.command` (the
-``pcmpc replay`` subcommand: ``add_arguments`` and ``run``, which :mod:`pcmpc.cli` loads).
+:mod:`~pcmpc.replay.report` (summary, CSV, figures); the ``pcmpc replay`` subcommand's
+parser is :mod:`pcmpc.cli.replay`.
 """
 
 from __future__ import annotations
 
 from .bags import read_bag
 from .carmen import CARMEN_NO_RETURN_M, read_carmen
-from .command import add_arguments, run
 from .frames import Frame, ReplayError
 from .loop import ReplayResult, replay
 from .report import plot_replay, summarize, write_steps_csv
@@ -50,8 +49,6 @@ __all__ = [
     "ReplayError",
     "Frame",
     "ReplayResult",
-    "add_arguments",
-    "run",
     "read_carmen",
     "read_bag",
     "read_frames",

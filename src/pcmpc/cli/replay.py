@@ -7,10 +7,10 @@ import json
 from pathlib import Path
 from typing import Any
 
-from .frames import ReplayError
-from .loop import replay
-from .report import plot_replay, summarize, write_steps_csv
-from .sources import detect_format, read_frames
+from ..replay.frames import ReplayError
+from ..replay.loop import replay
+from ..replay.report import plot_replay, summarize, write_steps_csv
+from ..replay.sources import detect_format, read_frames
 
 __all__ = ["add_arguments", "run"]
 
