@@ -197,6 +197,7 @@ class PerceptionConfig:
     """
 
     enabled: bool = True
+    max_points: int = 5000
     clusters: ClusterConfig = field(default_factory=ClusterConfig)
     tracker: TrackerConfig = field(default_factory=TrackerConfig)
     memory: MemoryConfig = field(default_factory=MemoryConfig)
@@ -213,6 +214,7 @@ class PerceptionConfig:
         if not isinstance(self.enabled, (bool, np.bool_)):
             raise ValueError(f"perception.enabled must be true or false, got {self.enabled!r}")
         object.__setattr__(self, "enabled", bool(self.enabled))
+        object.__setattr__(self, "max_points", int_at_least("perception.max_points", self.max_points, 100))
         object.__setattr__(self, "time_jump_tolerance_s",
                            positive_float("perception.time_jump_tolerance_s", self.time_jump_tolerance_s,
                                           allow_zero=True))

@@ -218,6 +218,17 @@ class Perception:
             self.reset()
         self._last_stamp = max(t, self._last_stamp)
         pts = np.ascontiguousarray(measurement.points_body())
+        if not measurement.is_scan and pts.shape[0]:
+            # A point cloud can be dense (10^5 points from a depth sensor): what is beyond
+            # the memory's range is not perceived (the OCP culls by reach anyway).
+            r_max = self.config.memory.max_range_m
+            pts = np.ascontiguousarray(pts[np.einsum("ij,ij->i", pts, pts) <= r_max * r_max])
+        # A measurement over max_points is used whole as static points (the OCP thins it),
+        # tracked on an even subsample and not remembered: a bounded cost per step.
+        full = pts
+        oversized = pts.shape[0] > self.config.max_points
+        if oversized:
+            pts = np.ascontiguousarray(pts[:: -(-pts.shape[0] // self.config.max_points)])
         gap = self.config.clusters.cluster_gap_m
         clusters = segment_trusted(pts, gap)
         unreliable = None
@@ -229,7 +240,8 @@ class Perception:
                            measurement.fov.is_full_circle, unreliable)
         upd = self._tracker.update(clusters, pose, t, unreliable)
         moving_pts = upd.cluster_moving[clusters.labels] if pts.shape[0] else np.zeros(0, dtype=bool)
-        self._memory.add_trusted(np.ascontiguousarray(pts[~moving_pts]), pose, t)
+        if not oversized:
+            self._memory.add_trusted(np.ascontiguousarray(pts[~moving_pts]), pose, t)
         # Points of established moving tracks leave the static cloud (the prediction
         # constrains them); a young moving track is kept where it is too.
         released = np.zeros(len(clusters), dtype=bool)
@@ -239,7 +251,7 @@ class Perception:
             row = np.minimum(row, len(tracks) - 1)
             released = upd.cluster_moving & (tracks.hits[row] >= self.config.tracker.release_hits)
         keep = ~released[clusters.labels] if pts.shape[0] else np.zeros(0, dtype=bool)
-        self._current = (pose, np.ascontiguousarray(pts[keep]), measurement)
+        self._current = (pose, full if oversized else np.ascontiguousarray(pts[keep]), measurement)
         policy = self.config.unknown_space.unknown.resolve(measurement.fov)
         self._avoid = policy is UnknownSpace.AVOID
         if self._avoid:
