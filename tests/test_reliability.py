@@ -2,6 +2,7 @@
 adversarial input at the API boundary."""
 
 import math
+import warnings
 
 import numpy as np
 import pytest
@@ -192,3 +193,22 @@ def test_too_many_points_are_refused_clearly():
     ctrl = BackupController(ControllerConfig(cloud=CloudConfig(max_points=100)))
     with pytest.raises(ValueError, match="101 points, more than cloud.max_points = 100"):
         ctrl.step([0, 0, 0], [1, 0, 0], np.ones((101, 2)))
+
+
+@pytest.mark.parametrize("arg, value, name", [
+    ("velocity_mps", [1e308, 0.0, 0.0], "velocity_mps"),
+    ("waypoint", [0.0, 1e300, 0.0], "waypoint.position_m"),
+    ("cloud", [[1e200, 0.0]], "cloud"),
+    ("position_m", [0.0, 0.0, -1e150], "position_m"),
+])
+def test_huge_finite_inputs_are_refused_by_name(arg, value, name):
+    # Finite but absurd magnitudes are units or estimator errors; computing with them would
+    # overflow inside (inf in the state, warnings from numpy) instead of saying so.
+    kwargs = {"velocity_mps": [0.0, 0.0, 0.0], "waypoint": [1.0, 0.0, 0.0], "cloud": [[2.0, 0.0]],
+              "position_m": [0.0, 0.0, 0.0]}
+    kwargs[arg] = value
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # no overflow warning on the way to the refusal
+        with pytest.raises(ValueError, match=name.replace(".", r"\.")):
+            BackupController().step(kwargs.pop("velocity_mps"), kwargs.pop("waypoint"), kwargs.pop("cloud"),
+                                    position_m=kwargs["position_m"], stamp_s=0.0)

@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 import yaml
 
-__all__ = ["finite_float", "positive_float", "int_at_least", "choice", "real_array", "vector", "points_2d",
+__all__ = ["finite_float", "positive_float", "int_at_least", "choice", "real_array", "vector", "bounded", "points_2d",
            "read_yaml", "to_plain", "dataclass_from_dict", "load_yaml_config", "save_yaml_config"]
 
 
@@ -149,3 +149,12 @@ def load_yaml_config(path: str | Path, what: str, from_dict) -> Any:
 def save_yaml_config(config: Any, path: str | Path) -> None:
     """Write a config's ``to_dict()`` as YAML (round-trips through load_yaml_config)."""
     Path(path).write_text(yaml.safe_dump(config.to_dict(), sort_keys=False))
+
+
+def bounded(name: str, arr: np.ndarray, limit: float, unit: str) -> np.ndarray:
+    """``arr`` unchanged if every |entry| <= limit, else a ValueError naming ``name``: huge
+    finite values (1e308) are units or estimator errors, and would overflow downstream."""
+    if arr.size and float(np.max(np.abs(arr))) > limit:
+        raise ValueError(f"{name} has an entry of magnitude {float(np.max(np.abs(arr))):.3g} {unit}, "
+                         f"more than {limit:g} {unit}: a units or estimator error?")
+    return arr

@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from ._checks import finite_float, positive_float, real_array, vector
+from ._checks import bounded, finite_float, positive_float, real_array, vector
 from .cloud import LaserScan, as_cloud
 from .config import ControllerConfig, Fallback
 from .model import propagate
@@ -34,6 +34,15 @@ from .solver import PenaltySolver, SolveResult, SolveStatus, Solver
 from .timing import PoseHistory, StepTimes, rotation2, step_times
 
 __all__ = ["Waypoint", "Command", "CommandStatus", "BackupController", "TrackedObstacle", "UnstampedWarning"]
+
+
+#: largest accepted |velocity| component (estimate, set-point), m/s
+MAX_SPEED_MPS = 1.0e3
+#: largest accepted |coordinate| of a position or waypoint (a world frame may be far
+#: from its origin, e.g. UTM), m
+MAX_COORDINATE_M = 1.0e8
+#: largest accepted |coordinate| of a cloud point in the local frame, m
+MAX_CLOUD_COORDINATE_M = 1.0e6
 
 
 class UnstampedWarning(UserWarning):
@@ -253,8 +262,10 @@ class BackupController:
           (default: at the body origin, aligned).
         Raises ValueError for malformed input (names the argument); never for a bad solve.
         """
-        v_world = vector("velocity_mps", velocity_mps, 3)
+        v_world = bounded("velocity_mps", vector("velocity_mps", velocity_mps, 3), MAX_SPEED_MPS, "m/s")
         wp = Waypoint.coerce(waypoint)
+        bounded("waypoint.position_m", wp.position_m, MAX_COORDINATE_M, "m")
+        bounded("waypoint.velocity_mps", wp.velocity_mps, MAX_SPEED_MPS, "m/s")
         if isinstance(yaw_rad, str):
             raise ValueError(f"yaw_rad must be a number, got {yaw_rad!r}")
         yaw = finite_float("yaw_rad", yaw_rad)
@@ -264,6 +275,7 @@ class BackupController:
         scan = cloud if isinstance(cloud, LaserScan) else None
         points = cloud.to_points() if scan is not None else as_cloud(cloud, "cloud")
         cloud_size = points.shape[0]
+        bounded("cloud", points, MAX_CLOUD_COORDINATE_M, "m")
         if points.shape[0] > self.config.cloud.max_points:
             raise ValueError(
                 f"cloud has {points.shape[0]} points, more than cloud.max_points = "
@@ -272,7 +284,8 @@ class BackupController:
         sensor_points = points
         if mount is not None:
             points = np.ascontiguousarray(mount.apply(points))
-        pos = None if position_m is None else vector("position_m", position_m, 3)
+        pos = None if position_m is None else bounded("position_m", vector("position_m", position_m, 3),
+                                                      MAX_COORDINATE_M, "m")
         rel = wp.position_m if pos is None else wp.position_m - pos
         if time_budget_s is not None:
             time_budget_s = positive_float("time_budget_s", time_budget_s)
