@@ -131,3 +131,15 @@ def test_a_backward_clock_jump_resets_the_history():
     # After the reset the smoothness cost starts from u_{-1} = 0 again, like a fresh controller.
     fresh = BackupController(CFG).step([0.0, 0, 0], [3, 0, 0], CLOUD, position_m=[0, 0, 0], stamp_s=1.0)
     np.testing.assert_allclose(cmd.velocity_mps, fresh.velocity_mps, atol=1e-12)
+
+
+def test_absurd_stamps_and_ages_are_refused_by_name():
+    with pytest.raises(ValueError, match="stamp_s = 1e\\+300 s is beyond"):
+        step_times(1e300)
+    with pytest.raises(ValueError, match="odometry_stamp_s .* older than 60"):
+        step_times(100.0, odometry_stamp_s=10.0, now_s=100.0)
+    ctrl = BackupController(CFG)
+    with pytest.raises(ValueError, match="sensor_pose"):
+        ctrl.step([0, 0, 0], [3, 0, 0], CLOUD, stamp_s=0.0, sensor_pose=[0.1, math.inf, 0.0])
+    with pytest.raises(ValueError, match="time_budget_s"):
+        ctrl.step([0, 0, 0], [3, 0, 0], CLOUD, stamp_s=0.0, time_budget_s=1e300)

@@ -157,7 +157,8 @@ def _sensor_pose(value: Any) -> Pose2D | None:
         return None
     if isinstance(value, Pose2D):
         return None if value == Pose2D() else value
-    pose = Pose2D.from_array(value, "sensor_pose")
+    arr = bounded("sensor_pose", vector("sensor_pose", value, 3), MAX_CLOUD_COORDINATE_M, "m or rad")
+    pose = Pose2D(float(arr[0]), float(arr[1]), float(arr[2]))
     return None if pose == Pose2D() else pose
 
 
@@ -288,7 +289,8 @@ class BackupController:
                                                       MAX_COORDINATE_M, "m")
         rel = wp.position_m if pos is None else wp.position_m - pos
         if time_budget_s is not None:
-            time_budget_s = positive_float("time_budget_s", time_budget_s)
+            time_budget_s = float(bounded("time_budget_s", np.array([positive_float("time_budget_s", time_budget_s)]),
+                                          3600.0, "s")[0])
         times = None
         scene = None
         if stamp_s is None:

@@ -22,11 +22,15 @@ import numpy as np
 
 from ._checks import finite_float
 
-__all__ = ["StepTimes", "step_times", "PoseHistory", "FUTURE_TOLERANCE_S"]
+__all__ = ["StepTimes", "step_times", "PoseHistory", "FUTURE_TOLERANCE_S", "MAX_AGE_S", "MAX_STAMP_S"]
 
 #: how far a measurement stamp may lie after the command time (clock skew between a
 #: sensor driver and the controller host) before it is refused, s
 FUTURE_TOLERANCE_S = 0.005
+#: the oldest a measurement may be at the command time, s
+MAX_AGE_S = 60.0
+#: the largest accepted |stamp| (a clock in seconds, e.g. Unix time ~1.8e9), s
+MAX_STAMP_S = 1.0e12
 
 
 @dataclass(frozen=True)
@@ -51,14 +55,24 @@ class StepTimes:
 def step_times(stamp_s, odometry_stamp_s=None, now_s=None) -> StepTimes:
     """Validated StepTimes; a stamp later than the command time by more than
     FUTURE_TOLERANCE_S is refused with ValueError naming it (a stamp from the future means
-    a wrong clock, and propagating backwards would hide it)."""
-    tc = finite_float("stamp_s", stamp_s)
-    to = tc if odometry_stamp_s is None else finite_float("odometry_stamp_s", odometry_stamp_s)
-    tu = max(tc, to) if now_s is None else finite_float("now_s", now_s)
+    a wrong clock, and propagating backwards would hide it), and so is one older than
+    MAX_AGE_S (no propagation over that long means anything: the data are stale)."""
+    tc = _stamp("stamp_s", stamp_s)
+    to = tc if odometry_stamp_s is None else _stamp("odometry_stamp_s", odometry_stamp_s)
+    tu = max(tc, to) if now_s is None else _stamp("now_s", now_s)
     for name, t in (("stamp_s", tc), ("odometry_stamp_s", to)):
         if t > tu + FUTURE_TOLERANCE_S:
             raise ValueError(f"{name} = {t!r} is after now_s = {tu!r} (by more than {FUTURE_TOLERANCE_S} s)")
+        if tu - t > MAX_AGE_S:
+            raise ValueError(f"{name} = {t!r} is {tu - t:.3g} s before now_s = {tu!r}: older than {MAX_AGE_S} s")
     return StepTimes(tc, min(to, tu), tu)
+
+
+def _stamp(name: str, value) -> float:
+    t = finite_float(name, value)
+    if abs(t) > MAX_STAMP_S:
+        raise ValueError(f"{name} = {t!r} s is beyond +-{MAX_STAMP_S:g} s: not a clock reading")
+    return t
 
 
 class PoseHistory:
