@@ -67,14 +67,25 @@ class LaserScan:
         return self.angle_min_rad + self.angle_increment_rad * np.arange(self.ranges_m.size)
 
     def valid_mask(self) -> np.ndarray:
-        """Which beams are returns, shape (B,), bool."""
-        r = self.ranges_m
-        with np.errstate(invalid="ignore"):
-            return np.isfinite(r) & (r >= self.range_min_m) & (r <= self.range_max_m)
+        """Which beams are returns, shape (B,), bool (computed once; read only)."""
+        cached = self.__dict__.get("_valid")
+        if cached is None:
+            r = self.ranges_m
+            with np.errstate(invalid="ignore"):
+                cached = np.isfinite(r) & (r >= self.range_min_m) & (r <= self.range_max_m)
+            cached.setflags(write=False)
+            object.__setattr__(self, "_valid", cached)  # the scan is immutable: so is this
+        return cached
 
     def to_points(self) -> np.ndarray:
-        """The returns as local 2D points, shape (P, 2), metres, P <= B."""
-        return scan_to_points(self)
+        """The returns as local 2D points, shape (P, 2), metres, P <= B (computed once; read
+        only: the controller and its perception layer both read them every step)."""
+        cached = self.__dict__.get("_points")
+        if cached is None:
+            cached = scan_to_points(self)
+            cached.setflags(write=False)
+            object.__setattr__(self, "_points", cached)
+        return cached
 
 
 def scan_to_points(scan: LaserScan) -> np.ndarray:

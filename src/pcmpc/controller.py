@@ -194,6 +194,7 @@ class BackupController:
             )
         self._solver = solver
         self._warned_unstamped = False
+        self._extras: dict = {}
         pc = self.config.perception
         self._perception = (
             Perception(pc, self.config.safety.distance_m, self.config.horizon_steps, self.config.model.sample_time_s)
@@ -327,11 +328,11 @@ class BackupController:
             )
         result = self._solver.solve(problem, warm_start=warm, time_budget_s=time_budget_s)
         observed = scene.observed if scene is not None and scene.avoid_unknown else None
-        cmd = self._decide(problem, result, R, cloud_size, observed)
-        if times is not None:
-            cmd = dataclasses.replace(cmd, latency_s=times.latency_s, odometry_age_s=times.odometry_age_s,
-                                      tracks=() if scene is None else scene.tracks)
-        return cmd
+        self._extras = {} if times is None else {
+            "latency_s": times.latency_s, "odometry_age_s": times.odometry_age_s,
+            "tracks": () if scene is None else scene.tracks,
+        }
+        return self._decide(problem, result, R, cloud_size, observed)
 
     # ---- time and perception -----------------------------------------------------------
     def _warn_unstamped(self) -> None:
@@ -496,4 +497,5 @@ class BackupController:
             cloud_size=int(cloud_size),
             fallback_reason=reason,
             predicted_violation_m=violation,
+            **self._extras,
         )

@@ -298,16 +298,11 @@ class Perception:
             radius = pred.extent_radius_m[:, None] + pred.uncertainty_m  # (K, N+1)
             inv = pose_now.inverse()
             vel = inv.rotate(tracks.velocities_mps)
-            for k in range(len(tracks)):
-                views.append(TrackedObstacle(
-                    track_id=int(tracks.ids[k]),
-                    position_m=pred.positions_m[k, 0].copy(),
-                    velocity_mps=vel[k].copy(),
-                    radius_m=float(tracks.extent_radius_m[k]),
-                    moving=bool(tracks.moving[k]),
-                    predicted_positions_m=pred.positions_m[k].copy(),
-                    predicted_radius_m=radius[k].copy(),
-                ))
+            # Rows of arrays made for this scene (no copies: nothing else holds them).
+            for k, (tid, ext, mov) in enumerate(zip(tracks.ids.tolist(), tracks.extent_radius_m.tolist(),
+                                                    tracks.moving.tolist())):
+                views.append(TrackedObstacle(tid, pred.positions_m[k, 0], vel[k], ext, mov, pred.positions_m[k],
+                                             radius[k]))
             sel = np.asarray(tracks.moving, dtype=bool)
             if sel.any():
                 moving = np.ascontiguousarray(pred.positions_m[sel].transpose(1, 0, 2))
