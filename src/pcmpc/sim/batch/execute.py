@@ -29,9 +29,9 @@ import numpy as np
 
 from ...config import ControllerConfig
 from .barn import BARN_TIME_LIMIT_S, barn_run_reference, barn_score
-from .executors import iter_results, progress_bar
+from .executors import run_pending
 from .specs import SCHEMA, BatchSpec, RunSpec, plan_runs
-from .store import RESULTS_FILE, append_record, finished_records
+from .store import RESULTS_FILE, finished_records
 from .summary import summarize, write_summary
 from .worldsets import WorldSet, load_world_entry
 
@@ -225,24 +225,9 @@ def run_batch(spec: BatchSpec, *, progress: bool = True, on_record: Callable[[di
             continue
         seen.add(r.key)
         pending.append(r)
-    workers = spec.workers or os.cpu_count() or 1
-    workers = max(1, min(workers, len(pending))) if pending else 1
-    bar = progress_bar(len(pending), f"bench-worlds ({spec.plant})", progress)
-    new: dict[str, dict] = {}
-    try:
-        # RunSpecs in this process, their plain dicts to worker processes.
-        payloads = pending if (workers == 1 and spec.scheduler is None) else [r.to_dict() for r in pending]
-        for rec in iter_results(execute_run, payloads, workers=workers, scheduler=spec.scheduler):
-            append_record(results, rec)
-            new[rec["key"]] = rec
-            if on_record is not None:
-                on_record(rec)
-            if bar is not None:
-                bar.set_postfix_str(f"{rec['world']} {rec['outcome']}", refresh=False)
-                bar.update(1)
-    finally:
-        if bar is not None:
-            bar.close()
+    new = run_pending(execute_run, pending, results, workers=spec.workers, scheduler=spec.scheduler,
+                      progress=progress, desc=f"bench-worlds ({spec.plant})",
+                      label=lambda rec: f"{rec['world']} {rec['outcome']}", on_record=on_record)
     by_key = {**done, **new}
     records = []
     listed: set[str] = set()

@@ -20,10 +20,14 @@ test a cluster campaign on one machine. The function must be importable by the w
 
 from __future__ import annotations
 
+import os
 import time
+from pathlib import Path
 from typing import Any, Callable, Iterator, Sequence
 
-__all__ = ["LOCAL_CLUSTER", "iter_results", "local_cluster", "progress_bar"]
+from .store import append_record
+
+__all__ = ["LOCAL_CLUSTER", "iter_results", "local_cluster", "progress_bar", "run_pending"]
 
 #: ``scheduler`` value that starts a dask.distributed.LocalCluster for the batch
 LOCAL_CLUSTER = "local"
@@ -123,3 +127,32 @@ def iter_results(
     if workers <= 1:
         return _iter_serial(fn, payloads)
     return _iter_process_pool(fn, payloads, workers)
+
+
+def run_pending(
+    fn: Callable[[Any], dict], pending: Sequence[Any], store: Path, *, workers: int | None, scheduler: Any,
+    progress: bool, desc: str, label: Callable[[dict], str], on_record: Callable[[dict], None] | None = None,
+) -> dict[str, dict]:
+    """Run ``fn`` on every pending spec (objects with ``to_dict()``) by :func:`iter_results`,
+    appending each record to the JSONL ``store`` as it finishes; returns the new records by
+    key. ``workers``: None = every core, capped at the number of runs. Specs stay objects
+    in this process and go to worker processes as plain dicts. ``label(rec)``: the
+    progress bar's postfix."""
+    w = workers or os.cpu_count() or 1
+    w = max(1, min(w, len(pending))) if pending else 1
+    bar = progress_bar(len(pending), desc, progress)
+    new: dict[str, dict] = {}
+    try:
+        payloads = pending if (w == 1 and scheduler is None) else [p.to_dict() for p in pending]
+        for rec in iter_results(fn, payloads, workers=w, scheduler=scheduler):
+            append_record(store, rec)
+            new[rec["key"]] = rec
+            if on_record is not None:
+                on_record(rec)
+            if bar is not None:
+                bar.set_postfix_str(label(rec), refresh=False)
+                bar.update(1)
+    finally:
+        if bar is not None:
+            bar.close()
+    return new

@@ -35,8 +35,8 @@ from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
-from .executors import iter_results, progress_bar
-from .store import RESULTS_FILE, append_record, finished_records
+from .executors import run_pending
+from .store import RESULTS_FILE, finished_records
 
 __all__ = [
     "SAFETY_PLANTS",
@@ -338,23 +338,8 @@ def run_safety_campaign(
     store = out / RESULTS_FILE
     done = finished_records(store, retry_errors=retry_errors)
     pending = list({s.key: s for s in specs if s.key not in done}.values())
-    w = workers or os.cpu_count() or 1
-    w = max(1, min(w, len(pending))) if pending else 1
-    bar = progress_bar(len(pending), "safety runs", progress)
-    new: dict[str, dict] = {}
-    try:
-        payloads = pending if (w == 1 and scheduler is None) else [s.to_dict() for s in pending]
-        for rec in iter_results(execute_safety_run, payloads, workers=w, scheduler=scheduler):
-            append_record(store, rec)
-            new[rec["key"]] = rec
-            if on_record is not None:
-                on_record(rec)
-            if bar is not None:
-                bar.set_postfix_str(f"{rec['plant']} {rec['outcome']}", refresh=False)
-                bar.update(1)
-    finally:
-        if bar is not None:
-            bar.close()
+    new = run_pending(execute_safety_run, pending, store, workers=workers, scheduler=scheduler, progress=progress,
+                      desc="safety runs", label=lambda rec: f"{rec['plant']} {rec['outcome']}", on_record=on_record)
     by_key = {**done, **new}
     return [by_key[s.key] for s in specs if s.key in by_key], len(new)
 
