@@ -15,7 +15,6 @@ stop / hover reference u = 0 and says so in the status.
 
 from __future__ import annotations
 
-import dataclasses
 import enum
 import math
 import warnings
@@ -417,19 +416,14 @@ class BackupController:
         observed region (a step that jumped across the boundary keeps its distance from the
         boundary points but is on the wrong side); static = against the cloud; predicted =
         against the moving obstacles' predicted positions."""
-        static, unseen, predicted = problem.step_violations_split_m(u)
+        P, _ = problem.predict(u)
+        static, unseen, predicted = problem.violations_at(P)
         if observed is not None:
-            P, _ = problem.predict(u)
             outside = ~observed(np.ascontiguousarray(P[FIRST_CONSTRAINED_STEP:, :2]))
             if outside.any():
                 clearance = problem.unknown_distance_m or self.config.perception.unknown_space.clearance_m
                 unseen = np.where(outside, np.maximum(unseen, clearance), unseen)
         return unseen, static, predicted
-
-    @staticmethod
-    def _observed_all(problem: Problem, u: np.ndarray, observed) -> bool:
-        P, _ = problem.predict(u)
-        return bool(observed(np.ascontiguousarray(P[FIRST_CONSTRAINED_STEP:, :2])).all())
 
     def _decide(self, problem: Problem, result: SolveResult, R: np.ndarray, cloud_size: int,
                 observed=None) -> Command:
@@ -446,13 +440,17 @@ class BackupController:
         u = result.inputs_mps
         brake = None
         if bool(np.all(np.isfinite(u))) and result.status is not SolveStatus.NOT_FINITE:
-            if (isinstance(self._solver, PenaltySolver) and result.max_violation_m <= tol
-                    and (observed is None or self._observed_all(problem, u, observed))):
+            if isinstance(self._solver, PenaltySolver) and result.max_violation_m <= tol:
                 # The compiled solver measured every constraint of this problem at its
                 # solution (cloud, moving obstacles, unknown-space points; steps >= 2):
-                # nothing to recompute (other backends are checked in full below).
-                status = CommandStatus.OPTIMAL if result.status is SolveStatus.CONVERGED else CommandStatus.SAFE_SUBOPTIMAL
-                return self._command(problem, result, u, status, R, cloud_size, "", float(result.max_violation_m))
+                # nothing to recompute but the side-aware check (other backends are checked
+                # in full below).
+                PV = problem.predict(u)
+                if observed is None or observed(np.ascontiguousarray(PV[0][FIRST_CONSTRAINED_STEP:, :2])).all():
+                    status = (CommandStatus.OPTIMAL if result.status is SolveStatus.CONVERGED
+                              else CommandStatus.SAFE_SUBOPTIMAL)
+                    return self._command(problem, result, u, status, R, cloud_size, "",
+                                         float(result.max_violation_m), PV)
             viol = self._violations(problem, u, observed)
             worst = float(max(v.max(initial=0.0) for v in viol))
             if worst <= tol:
@@ -479,8 +477,8 @@ class BackupController:
         return self._command(problem, result, brake, CommandStatus.FALLBACK, R, cloud_size, reason,
                              float(max(v.max(initial=0.0) for v in vb)))
 
-    def _command(self, problem, result, u, status, R, cloud_size, reason, violation) -> Command:
-        P, V = problem.predict(u)
+    def _command(self, problem, result, u, status, R, cloud_size, reason, violation, PV=None) -> Command:
+        P, V = problem.predict(u) if PV is None else PV
         # The next warm start is what was sent: after a fallback the (safe) braking
         # sequence, never the rejected answer, which would drag the next solve back into
         # the same unsafe basin.

@@ -34,7 +34,6 @@ h = max(0, d_s^2 - |p - o|^2). It is C^1 with a piecewise-smooth gradient.
 
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import dataclass
 
 import numba as nb
@@ -633,15 +632,19 @@ class Problem:
         (N - 1,), m: static = against the cloud points at d; unseen = against the
         unknown-space boundary points at their clearance; predicted = against the moving
         obstacles' predicted positions."""
-        P, _ = self.predict(u)
+        return self.violations_at(self.predict(u)[0])
+
+    def violations_at(self, P: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``step_violations_split_m`` for predicted positions P (N+1, 3) already computed."""
         j0 = FIRST_CONSTRAINED_STEP
         r2 = np.empty(self.horizon_steps + 1 - j0)
         step_min_r2_kernel(P, self.cloud_m, self.step_counts, j0, r2)
         static = np.maximum(0.0, self.distance_m - np.sqrt(r2))
         unseen = np.zeros_like(static)
         if self.unknown_m.shape[0]:
-            aux_only = dataclasses.replace(self, moving_m=self.moving_m[:, :0], moving_distance_m=self.moving_distance_m[:, :0])
-            unseen = aux_only._extra_violations(P)
+            aux_only = self.kernel_data()._replace(movers=self.moving_m[:, :0],
+                                                   mover_distance_m=self.moving_distance_m[:, :0])
+            extra_violations_kernel(P, aux_only, j0, unseen)
         predicted = np.zeros_like(static)
         if self.moving_m.shape[1]:
             gap = np.hypot(P[j0:, None, 0] - self.moving_m[j0:, :, 0], P[j0:, None, 1] - self.moving_m[j0:, :, 1])
