@@ -123,11 +123,6 @@ class NeighbourLists(NamedTuple):
         return cls(np.zeros((horizon_steps + 1, max(1, capacity)), dtype=np.int32), meta,
                    np.zeros((horizon_steps + 1, max(1, aux_capacity)), dtype=np.int32), meta.copy())
 
-    def invalidate(self) -> None:
-        """Mark every list invalid (Python side; the kernels do the same in place)."""
-        self.meta[:, 2] = -1.0
-        self.aux_meta[:, 2] = -1.0
-
 
 class Rollout(NamedTuple):
     """P, V (N+1, 3): predicted positions (m) and velocities (m/s); LP, LV (N+1, 3): the

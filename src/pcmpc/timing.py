@@ -22,7 +22,7 @@ import numpy as np
 
 from ._checks import finite_float
 
-__all__ = ["StepTimes", "step_times", "PoseHistory", "FUTURE_TOLERANCE_S", "MAX_AGE_S", "MAX_STAMP_S"]
+__all__ = ["StepTimes", "step_times", "PoseHistory", "rotation2", "FUTURE_TOLERANCE_S", "MAX_AGE_S", "MAX_STAMP_S"]
 
 #: how far a measurement stamp may lie after the command time (clock skew between a
 #: sensor driver and the controller host) before it is refused, s

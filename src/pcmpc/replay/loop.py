@@ -9,6 +9,7 @@ from typing import Any, Iterable
 
 import numpy as np
 
+from ..timing import rotation2
 from .frames import Frame, ReplayError
 
 __all__ = ["ReplayResult", "replay"]
@@ -42,11 +43,6 @@ class ReplayResult:
     source: str = ""
     errors: list[str] = field(default_factory=list)
     sample_clouds: list[tuple[int, np.ndarray]] = field(default_factory=list)
-
-
-def _rot2(yaw: float) -> np.ndarray:
-    c, s = math.cos(yaw), math.sin(yaw)
-    return np.array([[c, -s], [s, c]])
 
 
 def replay(frames: Iterable[Frame], config: Any = None, *, goal_xy: tuple[float, float] | None = None,
@@ -117,7 +113,7 @@ def replay(frames: Iterable[Frame], config: Any = None, *, goal_xy: tuple[float,
         rows["clear"].append(clear)
         rows["npts"].append(len(pts))
         if keep_clouds and k % stride == 0:  # evenly spread samples for the map figure
-            clouds.append((k, pts @ _rot2(fr.yaw_rad).T + fr.position_m[:2]))
+            clouds.append((k, pts @ rotation2(fr.yaw_rad).T + fr.position_m[:2]))
             if len(clouds) > keep_clouds:
                 clouds, stride = clouds[::2], 2 * stride
         k += 1

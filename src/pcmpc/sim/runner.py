@@ -37,6 +37,7 @@ import numpy as np
 
 from .._checks import finite_float, positive_float, vector
 from ..controller import BackupController, Waypoint
+from ..timing import rotation2
 from .coverage import CoverageMemory
 from .lidar import Lidar
 from .odometry import OdometryModel
@@ -282,11 +283,6 @@ class RunLog:
         )
 
 
-def _rot2(yaw: float) -> np.ndarray:
-    c, s = math.cos(yaw), math.sin(yaw)
-    return np.array([[c, -s], [s, c]])
-
-
 def _accepts_stamps(controller: Any) -> bool:
     try:
         params = inspect.signature(controller.step).parameters
@@ -390,7 +386,7 @@ def run_closed_loop(
                 # The sensor-frame scan with its mount: the controller keeps the field of view.
                 cloud_in, kwargs["sensor_pose"] = used.scan, mount
         cmd = controller.step(v_est, wp, cloud_in, **kwargs)
-        R2 = _rot2(yaw_est)
+        R2 = rotation2(yaw_est)
         pred_world = cmd.predicted_positions_m.copy()
         pred_world[:, :2] = pred_world[:, :2] @ R2.T + p_est[:2]
         pred_world[:, 2] += p_est[2]
