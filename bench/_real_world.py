@@ -39,30 +39,45 @@ VARIANTS: dict[str, dict] = {
     "on, unknown free": {"perception": {"unknown_space": {"unknown": "free"}}},
     "memory off, unknown free": {"perception": {"memory": {"memory_s": 0.0}, "unknown_space": {"unknown": "free"}}},
     "memory 8 s, unknown free": {"perception": {"memory": {"memory_s": 8.0}, "unknown_space": {"unknown": "free"}}},
+    # one solve per step (issue 14's multi-start off): the step cost of perception + one solve
+    "on, single start": {"multistart": {"enabled": False}},
+    # long enough for the memory benchmark's return (~14 s after the row was last in view)
+    "memory 20 s, unknown free": {"perception": {"memory": {"memory_s": 20.0}, "unknown_space": {"unknown": "free"}}},
 }
 
 #: walkers counted against the target move at most 1.5 x the per-axis input limit (1 m/s)
 SPEED_FACTOR = 1.5
 
 
-def controller_config(variant: str, **solver):
+def _merged(base: dict, over: dict) -> dict:
+    out = dict(base)
+    for k, v in over.items():
+        out[k] = _merged(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
+    return out
+
+
+def controller_config(variant: str, base: dict | None = None, **solver):
+    """The variant's ControllerConfig: its overrides on ``base`` (a configuration's plain
+    data, ``ControllerConfig.to_dict()`` / a YAML file's; default the built-in defaults)."""
     from pcmpc import ControllerConfig
 
     overrides = dict(VARIANTS[variant])
     if solver:
         overrides["solver"] = solver
-    return ControllerConfig(**overrides)
+    if base is None:
+        return ControllerConfig(**overrides)
+    return ControllerConfig.from_dict(_merged(base, overrides))
 
 
 def simulate(world, variant: str, plant_name: str, lidar_config, waypoints, start_m, run_config, *,
-             start_yaw_rad: float = 0.0, seed: int = 0, name: str = "", controller=None):
-    """One closed-loop run; returns (RunLog, BackupController)."""
+             start_yaw_rad: float = 0.0, seed: int = 0, name: str = "", controller=None, base: dict | None = None):
+    """One closed-loop run; returns (RunLog, BackupController). base: see controller_config."""
     from pcmpc import BackupController
     from pcmpc.sim.lidar import Lidar
     from pcmpc.sim.plants import make_plant
     from pcmpc.sim.runner import run_closed_loop
 
-    ctrl = controller if controller is not None else BackupController(controller_config(variant))
+    ctrl = controller if controller is not None else BackupController(controller_config(variant, base))
     plant = make_plant(plant_name, ctrl.config.model)
     lidar = Lidar(lidar_config, np.random.default_rng(seed))
     with warnings.catch_warnings():
@@ -72,27 +87,51 @@ def simulate(world, variant: str, plant_name: str, lidar_config, waypoints, star
     return log, ctrl
 
 
-def walker_speeds(world, times_s: np.ndarray, height_m: float) -> np.ndarray:
-    """(K, M) speed of every moving obstacle at every step time (m/s), central difference
-    over +-0.05 s (exact for the constant-velocity and piecewise-linear paths, except at a
-    waypoint); nan while absent."""
+def walker_velocities(world, times_s: np.ndarray, height_m: float) -> np.ndarray:
+    """(K, M, 2) velocity of every moving obstacle at every step time (m/s), central
+    difference over +-0.05 s (exact for the constant-velocity and piecewise-linear paths,
+    except within 0.05 s of a waypoint); nan while absent."""
     m = len(world.moving)
-    out = np.full((times_s.size, m), np.nan)
+    out = np.full((times_s.size, m, 2), np.nan)
     h = 0.05
     for k, t in enumerate(times_s):
         a, pa = world.moving.poses_at(float(t) - h, height_m)
         b, pb = world.moving.poses_at(float(t) + h, height_m)
-        s = np.hypot(*(b[:, :2] - a[:, :2]).T) / (2 * h)
-        out[k] = np.where(pa & pb, s, np.nan)
+        out[k] = np.where((pa & pb)[:, None], (b[:, :2] - a[:, :2]) / (2 * h), np.nan)
     return out
+
+
+def walker_speeds(world, times_s: np.ndarray, height_m: float) -> np.ndarray:
+    """(K, M) speed of every moving obstacle at every step time (m/s), nan while absent
+    (see walker_velocities)."""
+    return np.hypot(*np.moveaxis(walker_velocities(world, times_s, height_m), -1, 0))
+
+
+#: a walker's velocity "changed course" between two steps when it moved by more than this
+#: (m/s): far above the recorded tracks' frame-to-frame jitter at 10 Hz sampling of a
+#: piecewise-linear path (0 between waypoints), below any turn or speed change that
+#: matters to a 2 s prediction (0.3 m/s x 2 s = 0.6 m of prediction error)
+COURSE_CHANGE_MPS = 0.3
+
+
+def since_course_change(velocity: np.ndarray, k: int, sample_time_s: float) -> float:
+    """Seconds from the last course change of one walker (velocity (K, 2), m/s) up to step
+    k: the prediction the controller made that long before step k was the constant
+    velocity it is walking at now. inf when it did not change since it appeared."""
+    dv = np.hypot(*np.diff(velocity[: k + 1], axis=0).T)
+    changed = np.flatnonzero(dv > COURSE_CHANGE_MPS)
+    return float((k - (changed[-1] + 1)) * sample_time_s) if changed.size else math.inf
 
 
 def base_record(log, **extra) -> dict[str, Any]:
     """The fields every benchmark records of a run (JSON-ready)."""
     from pcmpc.sim.metrics import run_metrics
 
+    from pcmpc.sim.batch.safety import recovery_chatter
+
     m = run_metrics(log)
     steps = max(log.steps, 1)
+    chatter = recovery_chatter(log.command_mps, log.status, log.sample_time_s)
     counts = m["status_counts"]
     rec = {
         **extra,
@@ -112,6 +151,8 @@ def base_record(log, **extra) -> dict[str, Any]:
         "final_position_m": [round(float(x), 3) for x in log.final_position_m],
         "max_scan_age_s": m["max_scan_age_s"],
         "safety_distance_m": log.safety_distance_m,
+        # the most sign changes of one command axis within 1 s of RECOVERY (issue 15)
+        "chatter_max_per_1s": chatter["chatter_max_per_1s"],
     }
     return rec
 
@@ -123,7 +164,8 @@ def moving_record(log, speed_limit_mps: float) -> dict[str, Any]:
     if not log.steps or not log.moving_clearance_m.size:
         return {"clear_slow_m": None, "clear_fast_m": None, "max_walker_speed_mps": None}
     clear = log.moving_clearance_m + log.body_radius_m
-    speed = walker_speeds(log.world, log.time_s, float(np.median(log.position_m[:, 2])))
+    vel = walker_velocities(log.world, log.time_s, float(np.median(log.position_m[:, 2])))
+    speed = np.hypot(vel[..., 0], vel[..., 1])
     slow = np.isfinite(clear) & (speed <= speed_limit_mps + 1e-9)
     fast = np.isfinite(clear) & (speed > speed_limit_mps + 1e-9)
     pick = lambda mask: float(clear[mask].min()) if mask.any() else None  # noqa: E731
@@ -136,7 +178,14 @@ def moving_record(log, speed_limit_mps: float) -> dict[str, Any]:
                         "clearance_m": float(clear[k, j]), "walker_speed_mps": float(speed[k, j]),
                         "vehicle_speed_mps": float(np.linalg.norm(log.velocity_mps[k, :2])),
                         "status": log.status[k],
-                        "walkers_within_1m": int((clear[k] < 1.0).sum())}}
+                        "walkers_within_1m": int((clear[k] < 1.0).sum()),
+                        # None: it walked one constant velocity all along
+                        "since_course_change_s": _finite_or_none(since_course_change(vel[:, j], int(k),
+                                                                                      log.sample_time_s))}}
+
+
+def _finite_or_none(x: float) -> float | None:
+    return x if math.isfinite(x) else None
 
 
 def run_pool(fn: Callable[[Any], dict], tasks: Sequence, jobs: int, desc: str) -> list[dict]:

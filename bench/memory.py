@@ -2,7 +2,7 @@
 get a set-point that turns back across them; memory on (the default, 3 s), memory off
 (``perception.memory.memory_s = 0``), each also with unknown space taken as free
 (``unknown_space.unknown = free``: the memory's effect alone, without the refusal to enter
-unseen space), a longer memory (8 s, unknown space free), and perception off.
+unseen space), longer memories (8 s and 20 s, unknown space free), and perception off.
 
     .venv/bin/python bench/memory.py                      # 10 variants: ~2 min on 2 cores
     .venv/bin/python bench/memory.py --variants 30 --json memory.jsonl
@@ -29,7 +29,7 @@ from _real_world import argmin_seed, base_record, default_jobs, header, pair, ru
 
 SENSORS = {"87° camera": "depth_camera_87", "270°": "ust10_270"}
 VARIANT_NAMES = ("on", "memory off", "on, unknown free", "memory off, unknown free", "memory 8 s, unknown free",
-                 "off")
+                 "memory 20 s, unknown free", "off")
 
 
 def scenario(seed: int):
@@ -73,7 +73,7 @@ def table(results: list[dict], plants, sensors) -> list[str]:
     d_s = results[0]["safety_distance_m"]
     out = [f"Clearance: vehicle centre to the pillar surface, d_s = {d_s} m. Cells: memory on \\| memory off "
            "(memory_s = 0) \\| memory on, unknown space free \\| memory off, unknown space free "
-           "\\| memory 8 s, unknown space free \\| perception off.", "",
+           "\\| memory 8 s, unknown space free \\| memory 20 s, unknown space free \\| perception off.", "",
            "| plant | sensor | runs | collisions (runs) | min clearance (m) | runs < d_s − 5 cm | passed the row | "
            "reached | stuck | unseen: runs | smallest clearance, memory on |",
            "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]

@@ -14,9 +14,13 @@ Sets (seeded; run i of a set uses the same walkers for every plant and variant):
 * ``crowd``: 5-20 walkers crossing a 12 x 12 m square around the vehicle side to side
   and back (``walkers.crowd_crossing``), 0.5-1.5 m/s, none within 1 m of the body at t = 0;
 * ``random``: 5-20 random-waypoint walkers in the same square (``walkers.random_walkers``);
-* ``zara01``: the recorded people of ``crowds_zara01.txt`` (UCY), the vehicle placed near
-  a recorded person's position (+-0.5 m) 0-5 s before that person passes there, nobody
-  within 0.5 m of the body at the start; skipped with a message if the file is absent.
+* ``zara01``: the recorded people of ``crowds_zara01.txt`` (UCY), each track extended
+  3 s backwards along its first velocity (``lead_in_s``: people walk into the recorded
+  area, they do not appear in it), the vehicle placed near a recorded person's position
+  (+-0.5 m) 2-7 s before that person passes there, nobody within 1 m of the body at the
+  start (as the crowd sets); skipped with a message if the file is absent. (Before
+  2026-12-15 13:00: no lead-in, 0-5 s, 0.5 m; docs/results_real_world.md section 8 says
+  why it changed.)
 
 Clearance = vehicle centre to the walker's surface (RunLog ``moving_clearance_m`` + body
 radius; see ``_real_world``), the quantity d_s = 0.7 m bounds. The target counts walkers
@@ -34,7 +38,8 @@ from pathlib import Path
 
 import numpy as np
 
-from _real_world import (ROOT, SPEED_FACTOR, argmin_seed, base_record, default_jobs, dist, eprint, header,
+from pcmpc.config import load_config
+from _real_world import (COURSE_CHANGE_MPS, ROOT, SPEED_FACTOR, argmin_seed, base_record, default_jobs, dist, eprint, header,
                          moving_record, pair, run_pool, values, write_json)
 
 SETS = ("head-on", "offset", "crowd", "random", "zara01")
@@ -42,6 +47,14 @@ ZARA = ROOT.parent / "shared" / "data" / "pedestrians" / "crowds_zara01.txt"
 AREA = (-6.0, 6.0, -6.0, 6.0)
 START = np.array([0.0, 0.0, 1.0])
 BODY_M = 0.25
+#: (s) recorded tracks start this long before their first sample (pedestrian_obstacles'
+#: lead_in_s): at 1.2-1.5 m/s, 3.6-4.5 m of approach, several times what the tracker needs
+#: to flag a walker moving (confirm_hits 3 and the speed test: ~0.5-1 s at 10 Hz)
+ZARA_LEAD_IN_S = 3.0
+#: (s) the vehicle is placed where a recorded person passes this long after the start: at
+#: least 2 s, so the tracker has confirmed the person before they arrive (a vehicle just
+#: switched on with a walker 0.5 m away is a cold start, not the deployment case)
+ZARA_PASS_S = (2.0, 7.0)
 # Beams a quarter degree off -pi, as the built-in walker scenarios: no mirror-symmetric cloud.
 LIDAR = {"preset": "default_360", "angle_min_rad": -3.137229}
 
@@ -72,24 +85,25 @@ def build(set_name: str, seed: int, pedestrians: str):
         else:
             walkers = random_walkers(rng, n, AREA, duration_s=30.0, keep_clear=keep)
         return World(moving=walkers), START, 30.0, {"n": n}
+    lo, hi = ZARA_PASS_S
     rows = np.loadtxt(pedestrians)
     step = np.gcd.reduce(np.diff(np.unique(rows[:, 0])).astype(np.int64))
     times = (rows[:, 0] - rows[:, 0].min()) / step * 0.4
     for _ in range(200):
         i = int(rng.integers(rows.shape[0]))
-        t0 = float(times[i] - rng.uniform(0.0, 5.0))
+        t0 = float(times[i] - rng.uniform(lo, hi))
         if t0 < 0 or t0 > times.max() - 30.0:
             continue
         start = np.array([*(rows[i, 2:4] + rng.uniform(-0.5, 0.5, 2)), 1.0])
-        world = World(moving=pedestrian_obstacles(pedestrians, time_shift_s=t0))
+        world = World(moving=pedestrian_obstacles(pedestrians, time_shift_s=t0, lead_in_s=ZARA_LEAD_IN_S))
         gap = world.moving.distances(start[None, :2], 0.0)[0]
-        if not gap.size or gap.min() > BODY_M + 0.5:
+        if not gap.size or gap.min() > BODY_M + 1.0:
             return world, start, 30.0, {"t0_s": t0, "start_m": start.tolist(), "n": len(world.moving)}
     raise RuntimeError(f"zara01 seed {seed}: no clear start in 200 draws")
 
 
 def one_run(task) -> dict:
-    set_name, seed, plant, variant, pedestrians = task
+    set_name, seed, plant, variant, pedestrians, base = task
     from _real_world import simulate
     from pcmpc.sim.lidar import LidarConfig
     from pcmpc.sim.runner import RunConfig
@@ -97,7 +111,8 @@ def one_run(task) -> dict:
     world, start, duration, params = build(set_name, seed, pedestrians)
     run = RunConfig(duration_s=duration, body_radius_m=BODY_M, stop_at_goal=False, stuck_window_s=0.0, seed=seed)
     lidar = LidarConfig.preset(LIDAR["preset"], angle_min_rad=LIDAR["angle_min_rad"])
-    log, ctrl = simulate(world, variant, plant, lidar, start, start, run, seed=seed, name=f"{set_name}-{seed}")
+    log, ctrl = simulate(world, variant, plant, lidar, start, start, run, seed=seed, name=f"{set_name}-{seed}",
+                         base=base)
     limit = SPEED_FACTOR * float(np.max(ctrl.config.limits.upper))
     return {"set": set_name, "seed": seed, "variant": variant, **params, **base_record(log),
             **moving_record(log, limit), "speed_limit_mps": limit}
@@ -111,8 +126,8 @@ def table(results: list[dict], plants, sets) -> list[str]:
         "",
         "| plant | set | runs | runs with contact | clearance min / p1 / median, on (m) | "
         "clearance min / p1 / median, off (m) | runs < d_s − 5 cm | fallback steps | recovery steps | "
-        "median solve (ms) | worst run, on |",
-        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+        "recovery chatter: worst sign changes in 1 s / runs > 2 | median solve (ms) | worst run, on |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
     for plant in plants:
         for s in [*sets, "all"]:
@@ -124,6 +139,8 @@ def table(results: list[dict], plants, sets) -> list[str]:
             c_on, c_off = values(on, "clear_slow_m"), values(off, "clear_slow_m")
             contact = lambda rs: sum(r["collisions"] > 0 for r in rs)  # noqa: E731
             rate = lambda rs, k: f"{np.mean([r[k] for r in rs]):.2%}" if rs else "–"  # noqa: E731
+            chatter = lambda rs: (f"{max(r.get('chatter_max_per_1s', 0) for r in rs)} / "  # noqa: E731
+                                  f"{sum(r.get('chatter_max_per_1s', 0) > 2 for r in rs)}") if rs else "–"
             med = lambda rs: f"{np.median([r['solve_median_ms'] for r in rs]):.2f}" if rs else "–"  # noqa: E731
             name = f"**{s}**" if s == "all" else s
             out.append(
@@ -131,6 +148,7 @@ def table(results: list[dict], plants, sets) -> list[str]:
                 f"{pair(int((c_on < d_s - 0.05).sum()), int((c_off < d_s - 0.05).sum()))} | "
                 f"{pair(rate(on, 'fallback_rate'), rate(off, 'fallback_rate'))} | "
                 f"{pair(rate(on, 'recovery_rate'), rate(off, 'recovery_rate'))} | "
+                f"{pair(chatter(on), chatter(off))} | "
                 f"{pair(med(on), med(off))} | {argmin_seed(on, 'clear_slow_m')} |"
             )
     fast = [r for r in results if r.get("clear_fast_m") is not None]
@@ -152,6 +170,38 @@ def table(results: list[dict], plants, sets) -> list[str]:
                 out.append(f"| {plant} | {s} | {pair(len(on), len(off))} | {pair(contact(on), contact(off))} | "
                            f"{dist(values(on, 'clear_fast_m'))} | {dist(values(off, 'clear_fast_m'))} | "
                            f"{max(values(sel, 'max_walker_speed_mps')):.2f} |")
+    out += course_change_table(results, plants, sets)
+    return out
+
+
+#: (s) a walker that changes course less than this before a contact was predicted on its
+#: old course when the vehicle last could have dodged: the tracker's constant-velocity
+#: filter follows a new course within ~3 scans (0.3 s at 10 Hz), and the vehicle (first-
+#: order lag 0.5 s, 1 m/s per axis) needs ~0.8 s from rest to move the 0.55 m of body +
+#: walker radius across the walker's path (x(t) = v_max (t - T (1 - exp(-t / T))) with
+#: v_max = sqrt(2) m/s): 0.3 + 0.8 ~ 1.1 s. Below 1 s no constant-velocity predictor
+#: could have dodged; 1-2 s (the horizon) is where the old course was still predicted
+COURSE_CHANGE_WINDOWS_S = (1.0, 2.0)
+
+
+def course_change_table(results: list[dict], plants, sets) -> list[str]:
+    """Contacts (perception on) split by how long the contacting walker had kept its
+    velocity before the contact (``since_course_change_s`` of the closest approach): the
+    constant-velocity prediction is the design's stated assumption (docs/design.md,
+    "Perception and time"); this says how many contacts happen where it failed."""
+    a, b = COURSE_CHANGE_WINDOWS_S
+    out = ["", "Contacts (perception on) by the contacting walker's last course change (a velocity change "
+           f"of more than {COURSE_CHANGE_MPS} m/s between two steps) before the contact:", "",
+           f"| plant | set | runs with contact | changed < {a:g} s before | {a:g}–{b:g} s before | "
+           f"constant velocity for > {b:g} s |", "| --- | --- | --- | --- | --- | --- |"]
+    for plant in plants:
+        for s in sets:
+            on = [r for r in results if r["plant"].startswith(plant[:5]) and r["set"] == s and r["variant"] == "on"
+                  and r["collisions"] > 0]
+            since = [r["closest"].get("since_course_change_s") for r in on]
+            since = [math.inf if x is None else x for x in since]
+            out.append(f"| {plant} | {s} | {len(on)} | {sum(x < a for x in since)} | "
+                       f"{sum(a <= x < b for x in since)} | {sum(x >= b for x in since)} |")
     return out
 
 
@@ -235,6 +285,8 @@ def main(argv=None) -> int:
     ap.add_argument("--jobs", type=int, default=default_jobs())
     ap.add_argument("--variants", nargs="+", default=["on", "off"], choices=["on", "off"],
                     help="controller variants (default both, side by side)")
+    ap.add_argument("--config", metavar="YAML", help="a controller configuration the variants' overrides apply to "
+                    "(default: the built-in defaults)")
     ap.add_argument("--json", metavar="FILE", help="write one JSON line per run")
     ap.add_argument("--figure", metavar="PNG", help="also draw the clearance figure")
     ap.add_argument("--from-json", metavar="FILE", help="print the tables (and draw the figure) of runs stored "
@@ -244,7 +296,8 @@ def main(argv=None) -> int:
     if "zara01" in sets and not Path(args.pedestrians).is_file():
         eprint(f"people: skipping the zara01 set: {args.pedestrians} not found")
         sets.remove("zara01")
-    tasks = [(s, i, p, v, args.pedestrians) for p in args.plants for s in sets for i in range(args.runs)
+    base = load_config(args.config).to_dict() if args.config else None
+    tasks = [(s, i, p, v, args.pedestrians, base) for p in args.plants for s in sets for i in range(args.runs)
              for v in args.variants]
     t0 = time.perf_counter()
     if args.from_json:

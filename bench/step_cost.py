@@ -1,6 +1,6 @@
 """Issue 12, target "cost": perception + solve per control step, N = 20, a 360-point scan,
 about 20 tracked clusters (a crowd of 20 random walkers around a vehicle holding its
-set-point), perception on and off.
+set-point), perception on (multi-start on, the default, and off: one solve per step) and off.
 
     .venv/bin/python bench/step_cost.py                   # 4 runs of 30 s: ~1 min
     .venv/bin/python bench/step_cost.py --runs 10 --jobs 1 --json cost.jsonl
@@ -246,7 +246,8 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     if args.baseline:
         return paired_main(args, argv)
-    tasks = [(s, v, args.walkers) for s in range(args.runs) for v in ("on", "off")]
+    variants = ("on", "on, single start", "off")
+    tasks = [(s, v, args.walkers) for s in range(args.runs) for v in variants]
     t0 = time.perf_counter()
     results = run_pool(one_run, tasks, args.jobs, "step cost")
     wall = time.perf_counter() - t0
@@ -259,15 +260,15 @@ def main(argv=None) -> int:
     print("| perception | steps | step (ms) | solve (ms) | step − solve: perception + OCP build + checks (ms) | "
           "tracks per step, median (range) |")
     print("| --- | --- | --- | --- | --- | --- |")
-    for v in ("on", "off"):
+    for v in variants:
         rs = [r for r in results if r["variant"] == v]
         step = np.concatenate([r["step_s"] for r in rs])
         solve = np.concatenate([r["solve_s"] for r in rs])
         tracks = np.concatenate([r["tracks"] for r in rs]).astype(int)
         print(_row(f"{v}, all steps", step, solve, tracks))
-        if v == "on":
+        if v != "off":
             sel = tracks >= args.min_tracks
-            print(_row(f"on, steps with >= {args.min_tracks} tracks", step[sel], solve[sel], tracks[sel]))
+            print(_row(f"{v}, steps with >= {args.min_tracks} tracks", step[sel], solve[sel], tracks[sel]))
     return 0
 
 

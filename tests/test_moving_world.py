@@ -295,6 +295,23 @@ def test_pedestrian_loader_general_format_and_errors(tmp_path):
         load_pedestrian_tracks(f, frame_period_s=0.0)
 
 
+def test_pedestrian_lead_in_extends_tracks_backwards_along_their_first_velocity(tmp_path):
+    f = tmp_path / "peds.txt"
+    f.write_text("0 7 0.0 0.0\n2 7 1.0 0.0\n6 7 1.0 2.0\n2 9 5 5\n")
+    w = load_pedestrian_tracks(f, frame_period_s=0.5, lead_in_s=2.0)
+    p7, p9 = w.moving.obstacles
+    # First velocity (1 m - 0 m) / 0.5 s = 2 m/s along +x: 2 s earlier the person was
+    # 4 m behind the first sample, and half-way there at -1 s; the recorded part is as before.
+    assert p7.pose_at(-2.0)[3] is True and p7.pose_at(-2.0)[:2] == pytest.approx((-4.0, 0.0))
+    assert p7.pose_at(-1.0)[:2] == pytest.approx((-2.0, 0.0))
+    assert p7.pose_at(-2.1)[3] is False
+    assert p7.pose_at(1.0)[:2] == pytest.approx((1.0, 1.0))
+    # a single sample has no velocity: unchanged (present at that instant only)
+    assert p9.pose_at(0.5)[3] is True and p9.pose_at(0.4)[3] is False
+    with pytest.raises(ValueError, match="lead_in_s"):
+        load_pedestrian_tracks(f, lead_in_s=-1.0)
+
+
 # ---------------------------------------------------------------------------------------
 # Generators
 # ---------------------------------------------------------------------------------------

@@ -1,6 +1,7 @@
 """Reliability of the backup layer: deadline, fallback policy, infeasible starts, and
 adversarial input at the API boundary."""
 
+import dataclasses
 import math
 import warnings
 
@@ -212,3 +213,69 @@ def test_huge_finite_inputs_are_refused_by_name(arg, value, name):
         with pytest.raises(ValueError, match=name.replace(".", r"\.")):
             BackupController().step(kwargs.pop("velocity_mps"), kwargs.pop("waypoint"), kwargs.pop("cloud"),
                                     position_m=kwargs["position_m"], stamp_s=0.0)
+
+
+# ---- recovery hysteresis (no chattering recovery) ----------------------------------------
+
+
+def test_clearly_better_needs_the_margin_at_the_first_differing_rank():
+    from pcmpc.decision import clearly_better
+
+    assert clearly_better([0.0, 0.5], [0.0, 1.0], 0.25, 0.01)  # 0.5 lower > max(0.25, 0.01)
+    assert not clearly_better([0.0, 0.8], [0.0, 1.0], 0.25, 0.01)  # 0.2 lower < 0.25 of 1.0
+    assert not clearly_better([0.0, 0.0], [0.0, 0.005], 0.0, 0.01)  # below the absolute margin
+    assert not clearly_better([0.1, 0.0], [0.0, 5.0], 0.25, 0.01)  # worse at the higher rank
+    assert not clearly_better([1.0, 2.0], [1.0, 2.0], 0.25, 0.01)  # equal: keep
+
+
+def _mirrored_second_step(config, monkeypatch, gain: float):
+    """A person 0.45 m straight ahead (inside d_s): the first step backs off along one
+    diagonal (RECOVERY). At the second step (the cloud moved by that step) the solver is
+    made to answer the mirror image of the plan, x -> -x: the other diagonal, whose
+    violations equal the plan's by symmetry, with the person shifted by ``gain`` m
+    toward the plan's side (a gain > 0 makes the mirrored answer better). Returns
+    (first, second) commands."""
+    ctrl = BackupController(config)
+    ang = np.linspace(0, 2 * np.pi, 40, endpoint=False)
+    person = np.column_stack([0.15 * np.cos(ang), 0.6 + 0.15 * np.sin(ang)])
+    first = ctrl.step([0, 0, 0], [0, 0, 0], person)
+    p1, v1 = first.predicted_positions_m[1], first.predicted_velocities_mps[1]
+    side = np.sign(first.inputs_mps[0, 0])
+    mirrored = np.vstack([first.inputs_mps[1:], first.inputs_mps[-1:]]) * np.array([-1.0, 1.0, 1.0])
+    real = ctrl._solver.solve
+
+    def answer_mirrored(problem, warm_start=None, time_budget_s=None):
+        res = real(problem, warm_start=warm_start, time_budget_s=time_budget_s)
+        return dataclasses.replace(res, inputs_mps=mirrored.copy(), status=SolveStatus.INFEASIBLE)
+
+    monkeypatch.setattr(ctrl._solver, "solve", answer_mirrored)
+    moved = person - p1[:2] + np.array([side * gain, 0.0])
+    return first, ctrl.step(v1, -p1, moved)
+
+
+def test_recovery_does_not_reverse_for_an_equal_plan(monkeypatch):
+    """In RECOVERY, a new solution that reverses the command (the mirror-image minimum,
+    as good as the plan being flown) does not replace the plan: the command continues it
+    (shifted by one step) instead of jumping to the opposite corner of the box."""
+    cfg = ControllerConfig(solver=SolverConfig(time_budget_s=1.0), multistart={"enabled": False})
+    first, second = _mirrored_second_step(cfg, monkeypatch, 0.0)
+    assert first.status is CommandStatus.RECOVERY and abs(first.inputs_mps[0, 0]) > 0.5
+    assert second.status is CommandStatus.RECOVERY and second.fallback_reason.startswith("kept the last recovery plan")
+    np.testing.assert_array_equal(second.inputs_mps[:-1], first.inputs_mps[1:])
+
+
+def test_recovery_reverses_for_a_clearly_better_plan(monkeypatch):
+    """The person moved 0.3 m toward the side being flown to (0.15 m gave a 4 % gain:
+    kept): the mirrored plan, away from the person, now violates far less than the 25 %
+    margin asks, so it is sent."""
+    cfg = ControllerConfig(solver=SolverConfig(time_budget_s=1.0), multistart={"enabled": False})
+    first, second = _mirrored_second_step(cfg, monkeypatch, 0.3)
+    assert second.status is CommandStatus.RECOVERY and not second.fallback_reason.startswith("kept")
+    assert np.sign(second.inputs_mps[0, 0]) == -np.sign(first.inputs_mps[0, 0])
+
+
+def test_recovery_hysteresis_is_validated():
+    with pytest.raises(ValueError, match="recovery_hysteresis_relative"):
+        SafetyConfig(recovery_hysteresis_relative=1.0)
+    with pytest.raises(ValueError, match="recovery_hysteresis_m"):
+        SafetyConfig(recovery_hysteresis_m=-0.1)

@@ -352,10 +352,23 @@ class SafetyConfig:
 
     distance_m: float = 0.7
     fallback: Fallback = Fallback.BRAKE
+    #: RECOVERY keeps its last plan (shifted by one step) unless the new solution's
+    #: violation sums are lower by more than this fraction of the plan's and by
+    #: recovery_hysteresis_m (m, summed over the horizon) at the first rank where they
+    #: differ (docs/design.md, "Fallback policy": no chattering recovery)
+    recovery_hysteresis_relative: float = 0.25
+    recovery_hysteresis_m: float = 0.01
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "distance_m", _positive("safety", "distance_m", self.distance_m))
-        object.__setattr__(self, "fallback", _choice("safety", "fallback", self.fallback, Fallback))
+        o = "safety"
+        object.__setattr__(self, "distance_m", _positive(o, "distance_m", self.distance_m))
+        object.__setattr__(self, "fallback", _choice(o, "fallback", self.fallback, Fallback))
+        rel = _positive(o, "recovery_hysteresis_relative", self.recovery_hysteresis_relative, allow_zero=True)
+        if rel >= 1.0:
+            raise ValueError(f"safety.recovery_hysteresis_relative must be in [0, 1), got {rel!r}")
+        object.__setattr__(self, "recovery_hysteresis_relative", rel)
+        object.__setattr__(self, "recovery_hysteresis_m",
+                           _positive(o, "recovery_hysteresis_m", self.recovery_hysteresis_m, allow_zero=True))
 
 
 @dataclass(frozen=True)

@@ -36,7 +36,7 @@ from .solver import PenaltySolver, SolveResult, SolveStatus, Solver
 from .command import (MAX_CLOUD_COORDINATE_M, MAX_COORDINATE_M, MAX_SPEED_MPS, MAX_YAW_RATE_RADPS, Command,
                       CommandStatus, Waypoint)
 from .decision import YoungPoints as _YoungPoints
-from .decision import excess_sums
+from .decision import clearly_better, excess_sums, reverses
 from .decision import ranks_better as _ranks_better
 from .timing import PoseHistory, StepTimes, rotation2, step_times
 
@@ -204,6 +204,7 @@ class BackupController:
         self._channels_estimate: np.ndarray | None = None  # a ground model's predicted (v, s)
         self._poses = PoseHistory()
         self._times: StepTimes | None = None
+        self._last_status: CommandStatus | None = None  # of the last command (the recovery hysteresis)
         if getattr(self, "_multistart", None) is not None:
             self._multistart.reset()
         if perception and self._perception is not None:
@@ -288,7 +289,7 @@ class BackupController:
             "latency_s": times.latency_s, "odometry_age_s": times.odometry_age_s,
             "tracks": () if scene is None else scene.tracks,
         }
-        return self._decide(problem, result, R, cloud_size, observed, young)
+        return self._decide(problem, result, R, cloud_size, observed, young, continuation=warm)
 
     def filter(
         self,
@@ -564,7 +565,8 @@ class BackupController:
         return excess_sums(self._violations(problem, u, observed, young), tol)
 
     def _decide(self, problem: Problem, result: SolveResult, R: np.ndarray, cloud_size: int,
-                observed=None, young: "_YoungPoints | None" = None, fallback: Fallback | None = None) -> Command:
+                observed=None, young: "_YoungPoints | None" = None, fallback: Fallback | None = None,
+                continuation: np.ndarray | None = None) -> Command:
         """The command from the solution (see docs/design.md, "Fallback policy").
 
         A solution whose prediction keeps every constraint is sent. Otherwise it is
@@ -573,7 +575,9 @@ class BackupController:
         seen, whatever it would gain), then the observed obstacles, then the moving
         obstacles' predicted positions (a prediction never justifies coming closer to what
         is there now). The solution is sent as RECOVERY only if it is better in that order,
-        else the brake (FALLBACK)."""
+        else the brake (FALLBACK). After a RECOVERY step, ``continuation`` (the plan sent
+        then, shifted by one step) is kept instead unless the solution is clearly better
+        (_kept_plan)."""
         tol = self.config.solver.constraint_tolerance_m
         u = result.inputs_mps
         brake = None
@@ -598,6 +602,17 @@ class BackupController:
             brake = self.fallback_inputs(problem.velocity_mps, problem.channels, fallback)
             vb = self._violations(problem, brake, observed, young)
             ours, theirs = excess_sums(viol, tol), excess_sums(vb, tol)
+            kept = self._kept_plan(problem, u, continuation, ours, observed, young)
+            if kept is not None and _ranks_better(kept[1], theirs):
+                u_kept, _, v_kept = kept
+                worst_kept = float(max(v.max(initial=0.0) for v in v_kept))
+                if worst_kept <= tol:
+                    return self._command(problem, result, u_kept, CommandStatus.SAFE_SUBOPTIMAL, R, cloud_size,
+                                         "", worst_kept)
+                reason = (f"kept the last recovery plan (violates by {worst_kept:.3f} m; the new solution by "
+                          f"{worst:.3f} m is not clearly better; {result.status.value})")
+                return self._command(problem, result, u_kept, CommandStatus.RECOVERY, R, cloud_size, reason,
+                                     worst_kept)
             if _ranks_better(ours, theirs):
                 what = ("unseen space", "the safety distance", "a moving obstacle's predicted zone")
                 k = next(i for i in range(3) if abs(ours[i] - theirs[i]) > 1e-9)
@@ -613,7 +628,31 @@ class BackupController:
         return self._command(problem, result, brake, CommandStatus.FALLBACK, R, cloud_size, reason,
                              float(max(v.max(initial=0.0) for v in vb)))
 
+    def _kept_plan(self, problem: Problem, u: np.ndarray, continuation: np.ndarray | None, ours: list[float],
+                   observed, young: "_YoungPoints | None") -> tuple[np.ndarray, list[float], tuple] | None:
+        """The recovery hysteresis: (inputs, violation sums, violations) of the last step's
+        RECOVERY plan shifted by one step, when the new solution u (violation sums
+        ``ours``) would reverse a component of the command (decision.reverses) and is not
+        clearly better than the plan (decision.clearly_better with
+        safety.recovery_hysteresis_relative / _m); None otherwise or when the last step was
+        not RECOVERY. Without it the least-violation solution of an infeasible problem
+        jumps between minima from one step to the next (commands flipping between opposite
+        corners of the box, which a lagged vehicle cannot follow: it stays where it is).
+        A new solution that does not reverse the command is always taken: keeping a worse
+        plan then buys no smoothness and costs clearance."""
+        if continuation is None or self._last_status is not CommandStatus.RECOVERY:
+            return None
+        if not reverses(u[0], continuation[0]):
+            return None
+        safety = self.config.safety
+        v_kept = self._violations(problem, continuation, observed, young)
+        sums = excess_sums(v_kept, self.config.solver.constraint_tolerance_m)
+        if clearly_better(ours, sums, safety.recovery_hysteresis_relative, safety.recovery_hysteresis_m):
+            return None
+        return continuation, sums, v_kept
+
     def _command(self, problem, result, u, status, R, cloud_size, reason, violation, tr=None) -> Command:
+        self._last_status = status
         if tr is None:
             tr = problem.trajectory(u)
         model = self._model

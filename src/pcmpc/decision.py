@@ -8,7 +8,7 @@ import numpy as np
 
 from .problem import FIRST_CONSTRAINED_STEP, step_min_r2_kernel
 
-__all__ = ["excess_sums", "ranks_better", "YoungPoints"]
+__all__ = ["excess_sums", "ranks_better", "clearly_better", "reverses", "YoungPoints"]
 
 
 def excess_sums(violations, tol: float) -> list[float]:
@@ -27,6 +27,32 @@ def ranks_better(ours: list[float], theirs: list[float], eps: float = 1e-9) -> b
         if a > b + eps:
             return False
     return False
+
+
+def clearly_better(ours: list[float], theirs: list[float], relative: float, absolute: float,
+                   eps: float = 1e-9) -> bool:
+    """ranks_better with a margin: at the first rank where the two differ (by more than
+    eps), ``ours`` is lower by more than ``relative * theirs`` and by more than
+    ``absolute`` (same unit as the sums). The recovery hysteresis: a new plan replaces
+    the one being flown only for a clear gain."""
+    for a, b in zip(ours, theirs):
+        if abs(a - b) <= eps:
+            continue
+        return a < b and b - a > max(relative * b, absolute)
+    return False
+
+
+#: a command component is signed only when |u| >= this (m/s, or rad/s for a ground
+#: model's yaw rate): the deadband of the chatter measure (sim.batch.safety), so that the
+#: hysteresis acts on exactly the reversals the measure counts
+REVERSAL_DEADBAND = 0.05
+
+
+def reverses(u_new: np.ndarray, u_old: np.ndarray, deadband: float = REVERSAL_DEADBAND) -> bool:
+    """True when some component of u_new has the opposite sign of u_old's (both at least
+    ``deadband`` away from 0)."""
+    a, b = np.asarray(u_new, dtype=float), np.asarray(u_old, dtype=float)
+    return bool(np.any(((a >= deadband) & (b <= -deadband)) | ((a <= -deadband) & (b >= deadband))))
 
 
 class YoungPoints:

@@ -8,6 +8,8 @@ The problem they evaluate, its indexing and the scaled safety term are described
 
 from __future__ import annotations
 
+import math
+
 import numba as nb
 import numpy as np
 
@@ -261,6 +263,23 @@ def step_min_r2_kernel(P, cloud, counts, first_step, out):  # pragma: no cover
         if best < overall:
             overall = best
     return overall
+
+
+@nb.njit(cache=True, nogil=True)
+def step_mover_excess_kernel(P, movers, distances, extra_m, first_step, out):  # pragma: no cover
+    """out[j - first_step] = max(out[j - first_step], max_k (distances[j, k] + extra_m -
+    |P[j, :2] - movers[j, k]|)) for the rows j >= first_step of P (N+1, 3); movers
+    (N+1, K, 2), distances (N+1, K), m. The moving obstacles' violations of a prediction
+    without the (N-1, K) temporaries of the numpy form (it runs several times per step)."""
+    for j in range(first_step, P.shape[0]):
+        best = out[j - first_step]
+        px = P[j, 0]
+        py = P[j, 1]
+        for k in range(movers.shape[1]):
+            e = (distances[j, k] + extra_m) - math.hypot(px - movers[j, k, 0], py - movers[j, k, 1])
+            if e > best:
+                best = e
+        out[j - first_step] = best
 
 
 @nb.njit(cache=True, nogil=True)

@@ -64,6 +64,7 @@ from .omni_ocp import (
     penalty_pair,
     rollout_kernel,
     step_min_r2_kernel,
+    step_mover_excess_kernel,
 )
 
 __all__ = [
@@ -514,10 +515,9 @@ class Problem:
                 extra_violations_kernel(Pm, aux_only, j0, out)
                 unseen = np.maximum(unseen, out)
         if self.moving_m.shape[1]:
-            dist = self.moving_distance_m[j0:] + self.covering.radius_m
+            rho = float(self.covering.radius_m)
             for Pm in rows:
-                gap = np.hypot(Pm[j0:, None, 0] - self.moving_m[j0:, :, 0], Pm[j0:, None, 1] - self.moving_m[j0:, :, 1])
-                predicted = np.maximum(predicted, (dist - gap).max(axis=1))
+                step_mover_excess_kernel(Pm, self.moving_m, self.moving_distance_m, rho, j0, predicted)
         return None, unseen, predicted
 
     def step_violations_split_m(self, u: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

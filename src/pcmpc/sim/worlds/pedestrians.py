@@ -15,6 +15,13 @@ Each person is a :class:`~.moving.Disc` of ``radius_m`` (default 0.25 m) on a pi
 linear :class:`~.moving.WaypointPath` through their samples (a gap in a track is bridged
 linearly) with ``outside="absent"``: a person is in the world only from the first to the
 last frame of their track. A person with a single sample is present at that instant only.
+
+``lead_in_s`` > 0 extends every track of two or more samples backwards for that long
+along its first recorded velocity (first two samples): a person who enters the recorded
+area was walking before, outside the camera's view. Without it a person appears out of
+nowhere at the edge of the recorded area, which is no test of an onboard sensor that
+would have seen them coming (a vehicle placed near that edge is "walked into" by someone
+who did not exist a frame earlier).
 """
 
 from __future__ import annotations
@@ -67,6 +74,7 @@ def pedestrian_obstacles(
     frame_id_step: int | None = None,
     radius_m: float = PERSON_RADIUS_M,
     time_shift_s: float = 0.0,
+    lead_in_s: float = 0.0,
 ) -> tuple[MovingObstacle, ...]:
     """The people of a ``frame_id ped_id x y`` file as moving discs (module docstring),
     in order of ped_id, each named ``ped_<id>``. Raises WorldFileError (bad file) or
@@ -80,6 +88,9 @@ def pedestrian_obstacles(
     shift = float(time_shift_s)
     if not math.isfinite(shift):
         raise ValueError(f"time_shift_s must be finite, got {time_shift_s!r}")
+    lead = float(lead_in_s)
+    if not (math.isfinite(lead) and lead >= 0):
+        raise ValueError(f"lead_in_s must be finite and >= 0, got {lead_in_s!r}")
     p = existing_file(path)
     data = _read_rows(p)
     frames = data[:, 0].astype(np.int64)
@@ -100,6 +111,10 @@ def pedestrian_obstacles(
         t, xy = t[order], data[sel][order][:, 2:4]
         if np.any(np.diff(t) == 0):
             raise WorldFileError(p, f"ped_id {pid} has two rows for one frame")
+        if lead > 0 and t.size >= 2:
+            v = (xy[1] - xy[0]) / (t[1] - t[0])
+            t = np.concatenate([[t[0] - lead], t])
+            xy = np.vstack([xy[0] - lead * v, xy])
         out.append(MovingObstacle(Disc(r), WaypointPath(t, xy, outside="absent"), name=f"ped_{pid}"))
     return tuple(out)
 
