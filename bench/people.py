@@ -184,6 +184,13 @@ def table(results: list[dict], plants, sets) -> list[str]:
 COURSE_CHANGE_WINDOWS_S = (1.0, 2.0)
 
 
+#: (s) a contact this early is a cold start: a walker is flagged moving after its track is
+#: confirmed (3 scans) and its velocity is significant, and its points leave the static
+#: cloud after release_hits = 8 scans (0.8 s at 10 Hz); twice that, for the filter's
+#: velocity to settle from the initial 1.5 m/s standard deviation
+COLD_START_S = 2.0
+
+
 def course_change_table(results: list[dict], plants, sets) -> list[str]:
     """Contacts (perception on) split by how long the contacting walker had kept its
     velocity before the contact (``since_course_change_s`` of the closest approach): the
@@ -191,17 +198,20 @@ def course_change_table(results: list[dict], plants, sets) -> list[str]:
     "Perception and time"); this says how many contacts happen where it failed."""
     a, b = COURSE_CHANGE_WINDOWS_S
     out = ["", "Contacts (perception on) by the contacting walker's last course change (a velocity change "
-           f"of more than {COURSE_CHANGE_MPS} m/s between two steps) before the contact:", "",
+           f"of more than {COURSE_CHANGE_MPS} m/s between two steps) before the contact, and contacts in the "
+           f"first {COLD_START_S:g} s of a run (cold start: the tracker had fewer scans than it needs to flag "
+           "a walker moving and release its points; the walkers are walking at t = 0):", "",
            f"| plant | set | runs with contact | changed < {a:g} s before | {a:g}–{b:g} s before | "
-           f"constant velocity for > {b:g} s |", "| --- | --- | --- | --- | --- | --- |"]
+           f"constant velocity for > {b:g} s | at t < {COLD_START_S:g} s |", "| --- | --- | --- | --- | --- | --- | --- |"]
     for plant in plants:
         for s in sets:
             on = [r for r in results if r["plant"].startswith(plant[:5]) and r["set"] == s and r["variant"] == "on"
                   and r["collisions"] > 0]
             since = [r["closest"].get("since_course_change_s") for r in on]
             since = [math.inf if x is None else x for x in since]
+            cold = sum(r["closest"]["time_s"] < COLD_START_S for r in on)
             out.append(f"| {plant} | {s} | {len(on)} | {sum(x < a for x in since)} | "
-                       f"{sum(a <= x < b for x in since)} | {sum(x >= b for x in since)} |")
+                       f"{sum(a <= x < b for x in since)} | {sum(x >= b for x in since)} | {cold} |")
     return out
 
 
