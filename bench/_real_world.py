@@ -188,18 +188,40 @@ def _finite_or_none(x: float) -> float | None:
     return x if math.isfinite(x) else None
 
 
+def warm_up() -> None:
+    """Load every compiled kernel a closed-loop run uses (perception, multi-start,
+    cost-to-go, the plants) with a 2 s run among walkers, so that the first counted run of
+    a process is not slower than the others. The solver's budget is wall-clock time (50 ms
+    per step): a first run whose kernels load from the cache during its first steps hits
+    it and takes other decisions (random-walker seed 5 ended 3 cm elsewhere in the first
+    of three runs in one process)."""
+    from pcmpc.sim.lidar import LidarConfig
+    from pcmpc.sim.runner import RunConfig
+    from pcmpc.sim.worlds import World
+    from pcmpc.sim.worlds.walkers import random_walkers
+
+    start = np.array([0.0, 0.0, 1.0])
+    world = World(moving=random_walkers(np.random.default_rng(0), 8, (-4.0, 4.0, -4.0, 4.0), duration_s=3.0,
+                                        keep_clear=(0.0, 0.0, 1.0)))
+    lidar = LidarConfig.preset("default_360")
+    for plant in ("kinematic", "quadrotor"):
+        simulate(world, "on", plant, lidar, start + [2.0, 0.0, 0.0], start,
+                 RunConfig(duration_s=2.0, body_radius_m=0.25, stop_at_goal=False, stuck_window_s=0.0))
+
+
 def run_pool(fn: Callable[[Any], dict], tasks: Sequence, jobs: int, desc: str) -> list[dict]:
     """fn over tasks in a process pool of ``jobs`` workers (1: in this process), in order,
-    with a progress bar on stderr."""
+    with a progress bar on stderr; every worker first runs warm_up()."""
     bar = progress(len(tasks), desc, unit="run")
     out: list[dict] = []
     try:
         if jobs <= 1:
+            warm_up()
             for t in tasks:
                 out.append(fn(t))
                 bar.update()
         else:
-            with ProcessPoolExecutor(max_workers=jobs) as pool:
+            with ProcessPoolExecutor(max_workers=jobs, initializer=warm_up) as pool:
                 for r in pool.map(fn, tasks, chunksize=1):
                     out.append(r)
                     bar.update()
