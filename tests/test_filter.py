@@ -332,9 +332,11 @@ def test_teleop_straight_at_a_wall_stops_before_it():
     assert states[0] == "pass" and states[-1] == "stopped", states
 
 
-def test_filter_refuses_ground_models_by_name():
+def test_filter_refuses_a_ground_velocity_weight_by_name():
+    # Ground models filter in their input space (tests/test_filter_ground.py); their state
+    # cost has no velocity reference for a turning command, so W_v must be 0 there.
     from pcmpc import BackupController, ControllerConfig
 
-    ctrl = BackupController(ControllerConfig(model={"kind": "diff_drive"}))
-    with pytest.raises(ValueError, match="model.kind"):
+    ctrl = BackupController(ControllerConfig(model={"kind": "diff_drive"}, filter={"velocity_weight": [1.0, 0, 0]}))
+    with pytest.raises(ValueError, match="filter.velocity_weight"):
         ctrl.filter([0.0, 0.0, 0.0], [0.5, 0.0, 0.0, 0.0, 0.0, 0.1], [[2.0, 0.0]])

@@ -26,8 +26,8 @@ import numpy as np
 from ._checks import bounded, finite_float, positive_float, vector
 from .cloud import LaserScan, as_cloud
 from .config import ControllerConfig, Fallback
-from .filter import (FilterState, as_twist, filter_problem_config, filter_reference, hold_reason,
-                     model_input_from_twist, output_speed, solve_capped, twist_from_model_input)
+from .filter import (FilterState, as_twist, capped_config, filter_problem_config, filter_reference, hold_reason,
+                     model_input_from_twist, output_speed, solve_capped, stop_twist, twist_from_model_input)
 from .models import MotionModel, Trajectory, make_model
 from .multistart import MultiStart, with_cost_to_go
 from .perception import FieldOfView, Measurement, Perception, Pose2D, TrackedObstacle
@@ -312,30 +312,30 @@ class BackupController:
         twist_in: the upstream command as a body-frame twist: (6,) geometry_msgs/Twist
           layout [v_x, v_y, v_z (m/s), w_x, w_y, w_z (rad/s)], or (3,) = (v_x, v_y, w_z),
           or (2,) = (v_x, w_z). It is mapped into the model's input space with
-          pcmpc.filter.model_input_from_twist.
-        velocity_mps, cloud and the keywords: as for step().
+          pcmpc.filter.model_input_from_twist (omni: (v_x, v_y); diff_drive: (v_x, w_z);
+          ackermann: (v_x, atan(w_z L / v_x))).
+        velocity_mps, cloud and the keywords: as for step() (a ground model: yaw_rad is the
+          base's heading, yaw_rate_radps its measured yaw rate).
         Returns a Command with filter_state "pass" (body_twist is twist_in in the (6,)
         layout, bit for bit; nothing solved: solve has zero iterations), "bent" (the
         minimal bend, never faster than the command) or "stopped" (the zero command when
         no bend is usable, or a bend slower than filter.stop_speed_mps from a faster
         command); filter_reason says why it was not passed. Raises ValueError for
-        malformed input (names the argument); never for a bad solve.
+        malformed input (names the argument), or for a ground model with a nonzero
+        filter.velocity_weight; never for a bad solve.
         """
         twist = as_twist(twist_in)
         model = self.config.model
-        if model.is_ground:
-            # pcmpc.filter maps twists into the omni model's input space only; a ground
-            # model's (v, w) reference and its cost are not wired yet (docs/ros.md).
-            raise ValueError(f"filter mode needs model.kind omni, got model.kind {model.kind.value!r}; "
-                             "for a differential-drive base lock the lateral axis of the omni model")
         u_c = model_input_from_twist(model, twist)
+        cfg = self._filter_config()
         obs = self._observe(velocity_mps, cloud, position_m, yaw_rad, time_budget_s, stamp_s, odometry_stamp_s,
                             now_s, field_of_view, sensor_pose, yaw_rate_radps)
-        cfg = self._filter_config()
         R = _rot(obs.yaw_rad)
         to_local = R.T
+        u_prev, warm = self._warm_start(to_local)
+        cfg = capped_config(cfg, u_c)  # a ground model: the speed cap as its box (omni: cfg)
         problem = _build_problem(cfg, to_local @ obs.velocity_mps, filter_reference(model, u_c), obs.points,
-                                 to_local @ self._last_command_world, obs.scene, input_reference_mps=u_c)
+                                 u_prev, obs.scene, input_reference_mps=u_c, channels=obs.channels)
         scene, times = obs.scene, obs.times
         observed = scene.observed if scene is not None and scene.avoid_unknown else None
         self._extras = {} if times is None else {
@@ -346,7 +346,8 @@ class BackupController:
         young = obs.young
         hold = np.tile(u_c, (n, 1))
         tol = cfg.solver.constraint_tolerance_m
-        if bool(np.all(cfg.limits.lower <= u_c) and np.all(u_c <= cfg.limits.upper)):
+        lo, hi = problem.input_box()
+        if bool(np.all(lo <= u_c) and np.all(u_c <= hi)):
             viol = self._violations(problem, hold, observed, young)
             worst = float(max(v.max(initial=0.0) for v in viol))
             if worst <= tol:
@@ -357,22 +358,20 @@ class BackupController:
             why = hold_reason(viol, tol, model.sample_time_s)
         else:
             why = "the command is outside the input limits"
-        warm = np.vstack([self._warm_world[1:], self._warm_world[-1:]]) @ to_local.T
         rebuild = lambda u_ref: _build_problem(  # noqa: E731 - the same problem, another reference
             cfg, problem.velocity_mps, filter_reference(model, u_ref), obs.points, problem.previous_input_mps,
-            obs.scene, input_reference_mps=u_ref)
+            obs.scene, input_reference_mps=u_ref, channels=obs.channels)
         budget = self.config.solver.time_budget_s if obs.time_budget_s is None else obs.time_budget_s
         result = solve_capped(self._solver, problem, rebuild, u_c, warm, budget, tol)
         cmd = self._decide(problem, result, R, obs.cloud_size, observed, young, fallback=Fallback.HOVER)
-        u0 = cmd.velocity_local_mps
+        u0 = cmd.inputs_mps[0]  # omni: velocity_local_mps itself; ground: (v, w / delta, 0)
         if cmd.status is CommandStatus.FALLBACK:
             state, reason = FilterState.STOPPED, f"{why}; {cmd.fallback_reason}: zero command"
             out = np.zeros(6)
         elif (output_speed(model, u0) <= cfg.filter.stop_speed_mps
               and output_speed(model, u_c) > cfg.filter.stop_speed_mps):
             state, reason = FilterState.STOPPED, f"{why}; the least bend is a stop"
-            out = np.zeros(6)
-            out[:3] = u0
+            out = stop_twist(model, u0)
         else:
             state, reason = FilterState.BENT, why
             out = twist_from_model_input(model, u0, twist)

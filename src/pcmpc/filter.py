@@ -24,22 +24,32 @@ Decision (docs/ros.md, "Safety filter"):
   stop is "velocity 0" and the base brakes itself; the model's deadbeat brake would ask
   a real base to reverse.
 
+The ground models (diff_drive, ackermann) use the same cost in their input space, u =
+(v, w, 0) or (v, delta, 0) (``model_input_from_twist``): W_u on (u_j - u_c) per input
+(the first two weights: on the speed and on the yaw rate / steering angle), W_du on the
+rate, and no state term at all (their state cost compares a planar velocity vector,
+which under a turning command is no reference; ``filter.velocity_weight`` must be 0).
+The cap limits the speed |v_j| <= |v_c|; the yaw rate / steering is the bend, uncapped
+within the box.
+
 The model-specific part is here, in the functions marked "per model kind" (the mapping
-of a twist to the model's inputs and back, and the speed cap); a new motion model adds
-its branch to each of them.
+of a twist to the model's inputs and back, the speed cap, the scaled reference); a new
+motion model adds its branch to each of them.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import enum
+import functools
 import time
 from typing import Any, Callable
 
 import numpy as np
 
 from ._checks import bounded, real_array
-from .config import ControllerConfig, WeightsConfig
+from .config import ControllerConfig, ModelConfig, WeightsConfig
+from .models import make_model
 from .problem import FIRST_CONSTRAINED_STEP, Problem
 
 __all__ = [
@@ -48,7 +58,10 @@ __all__ = [
     "model_input_from_twist",
     "twist_from_model_input",
     "cap_speed",
+    "stop_twist",
     "output_speed",
+    "scaled_command",
+    "capped_config",
     "filter_problem_config",
     "filter_reference",
     "hold_reason",
@@ -95,7 +108,16 @@ def _kind(model_config: Any) -> str:
 
 
 def _unsupported(kind: str) -> ValueError:
-    return ValueError(f"filter mode has no twist mapping for model.kind {kind!r} yet (omni only)")
+    return ValueError(f"filter mode has no twist mapping for model.kind {kind!r} (omni, diff_drive, ackermann)")
+
+
+_GROUND = ("diff_drive", "ackermann")
+
+
+@functools.lru_cache(maxsize=16)
+def _ground_model(model_config: ModelConfig):
+    """The MotionModel of a ground ModelConfig (cached: one per filter call otherwise)."""
+    return make_model(model_config)
 
 
 # ---- per model kind ------------------------------------------------------------------
@@ -104,32 +126,66 @@ def model_input_from_twist(model_config: Any, twist: np.ndarray) -> np.ndarray:
 
     omni (holonomic point, z held): (v_x, v_y, 0); the angular rate is not modelled (a
     disc does not care about its heading) and passes through (twist_from_model_input).
-    twist: (6,) from as_twist."""
+    diff_drive: (v_x, w_z, 0); ackermann: (v_x, atan(w_z L / v_x), 0), the steering
+    clipped to the box (pcmpc.models: ``input_from_twist``); a lateral v_y, which neither
+    base can make, is not modelled. twist: (6,) from as_twist."""
     kind = _kind(model_config)
     if kind == "omni":
         return np.array([twist[0], twist[1], 0.0])
+    if kind in _GROUND:
+        return _ground_model(model_config).input_from_twist(twist)
     raise _unsupported(kind)
 
 
 def twist_from_model_input(model_config: Any, u0: np.ndarray, twist: np.ndarray) -> np.ndarray:
     """The output twist (6,) for the model input u0 (3,) sent, from the input twist (6,):
-    omni: the linear x, y of u0, every component the model does not predict (v_z, the
-    angular rates) as commanded."""
+    omni: the linear x, y of u0; ground: the speed and the yaw rate of u0 (ackermann: v
+    tan(delta) / L); every component the model does not predict (v_z, the other rates;
+    a ground model's v_y) as commanded."""
     kind = _kind(model_config)
     if kind == "omni":
         out = twist.copy()
         out[0] = u0[0]
         out[1] = u0[1]
         return out
+    if kind in _GROUND:
+        body = _ground_model(model_config).body_twist(u0)
+        out = twist.copy()
+        out[0] = body[0]
+        out[5] = body[5]
+        return out
     raise _unsupported(kind)
+
+
+def stop_twist(model_config: Any, u0: np.ndarray) -> np.ndarray:
+    """The output twist (6,) of a ``stopped`` bend u0 (3,) (at most stop_speed_mps): its
+    linear part, every rate zeroed (a stop stops the rotation too). omni: (u0_x, u0_y,
+    u0_z); ground: the speed u0[0] alone."""
+    kind = _kind(model_config)
+    out = np.zeros(6)
+    if kind == "omni":
+        out[:3] = u0
+    elif kind in _GROUND:
+        out[0] = u0[0]
+    else:
+        raise _unsupported(kind)
+    return out
 
 
 def cap_speed(model_config: Any, u: np.ndarray, u_c: np.ndarray) -> np.ndarray:
     """u (N, 3) with no step faster than the command u_c (3,): the filter may slow down,
     stop or steer, never add speed. omni: each row's horizontal speed |(u_x, u_y)| scaled
-    down to at most |(u_c,x, u_c,y)| (the direction kept). Returns u itself when no row
-    is faster."""
+    down to at most |(u_c,x, u_c,y)| (the direction kept); ground: the speed u[:, 0]
+    clipped to [-|v_c|, |v_c|] (the yaw rate / steering is the steering). Returns u
+    itself when no row is faster."""
     kind = _kind(model_config)
+    if kind in _GROUND:
+        limit = abs(float(u_c[0]))
+        if not np.any(np.abs(u[:, 0]) > limit):
+            return u
+        out = u.copy()
+        out[:, 0] = np.clip(u[:, 0], -limit, limit)
+        return out
     if kind != "omni":
         raise _unsupported(kind)
     limit = float(np.hypot(u_c[0], u_c[1]))
@@ -143,25 +199,78 @@ def cap_speed(model_config: Any, u: np.ndarray, u_c: np.ndarray) -> np.ndarray:
 
 
 def output_speed(model_config: Any, u0: np.ndarray) -> float:
-    """The speed the stop threshold compares (m/s): omni, the horizontal speed of u0."""
+    """The speed the stop threshold compares (m/s): omni, the horizontal speed of u0;
+    ground, |u0[0]|."""
     kind = _kind(model_config)
+    if kind in _GROUND:
+        return abs(float(u0[0]))
     if kind != "omni":
         raise _unsupported(kind)
     return float(np.hypot(u0[0], u0[1]))
 
 
+def scaled_command(model_config: Any, u_c: np.ndarray, scale: float) -> np.ndarray:
+    """The command slowed down by ``scale`` on the same path (solve_capped's re-solve):
+    omni and diff_drive u_c * scale (diff_drive: the curvature w / v kept); ackermann the
+    speed alone (its curvature is the steering angle's)."""
+    kind = _kind(model_config)
+    if kind == "ackermann":
+        out = np.array(u_c, dtype=float, copy=True)
+        out[0] *= scale
+        return out
+    if kind in ("omni", "diff_drive"):
+        return u_c * scale
+    raise _unsupported(kind)
+
+
+def capped_config(config: ControllerConfig, u_c: np.ndarray) -> ControllerConfig:
+    """The configuration of the filter's solve for the command u_c: omni, config itself
+    (its speed cap, a norm, is imposed afterwards by ``cap_speed``); a ground model, its
+    speed box narrowed to |v| <= |v_c| (a scalar bound is a box: the solve then meets the
+    cap exactly, and ``cap_speed`` has nothing left to do; a half-width of at least 1e-6
+    m/s, as the box needs min < max)."""
+    if _kind(config.model) not in _GROUND:
+        return config
+    return _narrowed(config, max(abs(float(u_c[0])), 1e-6))
+
+
+@functools.lru_cache(maxsize=64)
+def _narrowed(config: ControllerConfig, limit: float) -> ControllerConfig:
+    """config with the ground model's speed box intersected with [-limit, limit] (cached:
+    a held command, a teleop's constant speed, builds it once)."""
+    m = config.model
+    name = m.kind.value
+    box = getattr(m, name)
+    lo, hi = max(box.speed_min_mps, -limit), min(box.speed_max_mps, limit)
+    if lo == box.speed_min_mps and hi == box.speed_max_mps:
+        return config
+    model = dataclasses.replace(m, **{name: dataclasses.replace(box, speed_min_mps=lo, speed_max_mps=hi)})
+    return config.replace(model=model)
+
+
 # ---- the problem -----------------------------------------------------------------------
 def filter_problem_config(config: ControllerConfig) -> ControllerConfig:
     """config with the filter's cost weights (config.filter) in place of the waypoint
-    weights: no position weight, W_v on the velocity, W_u on the input, W_du on its rate."""
+    weights: no position weight, W_v on the velocity, W_u on the input, W_du on its rate.
+    A ground model has no state term (module docstring): ValueError naming
+    filter.velocity_weight when it is not zero."""
     f = config.filter
+    if config.model.is_ground:
+        if any(f.velocity_weight):
+            raise ValueError(f"filter.velocity_weight must be [0, 0, 0] for model.kind {config.model.kind.value!r} "
+                             f"(the ground cost has no velocity reference in filter mode), got {list(f.velocity_weight)}")
+        weights = WeightsConfig(state=(0.0,) * 6, input=f.input_weight, input_rate=f.input_rate_weight)
+        return config.replace(weights=weights)
     weights = WeightsConfig(state=(0.0, 0.0, 0.0, *f.velocity_weight), input=f.input_weight,
                             input_rate=f.input_rate_weight)
     return config.replace(weights=weights)
 
 
 def filter_reference(model_config: Any, u_c: np.ndarray) -> np.ndarray:
-    """x_ref (6,) = [0, 0, 0, K_v u_c]: the velocity the model settles to under u_c."""
+    """x_ref (6,) = [0, 0, 0, K_v u_c]: the velocity the model settles to under u_c (a
+    ground model: zeros, its state term is off)."""
+    if _kind(model_config) in _GROUND:
+        return np.zeros(6)
     return np.concatenate([np.zeros(3), model_config.velocity_gain * np.asarray(u_c, dtype=float)])
 
 
@@ -208,5 +317,5 @@ def solve_capped(solver: Any, problem: Problem, rebuild: Callable[[np.ndarray], 
             return capped_result
         fastest = max(output_speed(model, u) for u in result.inputs_mps)
         scale *= limit / fastest * 0.99
-        current, warm = rebuild(u_c * scale), capped
+        current, warm = rebuild(scaled_command(model, u_c, scale)), capped
     raise AssertionError("unreachable: the last attempt returns")  # pragma: no cover
