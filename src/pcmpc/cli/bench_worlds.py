@@ -47,7 +47,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "car-like base (default: %(default)s)")
     p.add_argument("--controller", nargs="+", choices=CONTROLLERS, default=["pcmpc"], metavar="NAME",
                    help=f"controllers run side by side on the same worlds and seeds, one row each: {', '.join(CONTROLLERS)} "
-                        "(the baselines need --plant diff_drive; default: pcmpc)")
+                        "(the baselines need --plant diff_drive; pcmpc_filter and collision_monitor_teleop filter a "
+                        "teleop-like 1 m/s straight command and count as reached past the far end, see "
+                        "pcmpc.sim.teleop; default: pcmpc)")
     p.add_argument("--config", metavar="FILE|NAME", default="ground_robot",
                    help="controller configuration: a YAML file, a built-in name (ground_robot) or 'paper' (default: %(default)s)")
     p.add_argument("--time-budget", type=float, metavar="S", help="override the solver time budget (e.g. 10: results independent of machine load)")

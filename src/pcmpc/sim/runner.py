@@ -72,12 +72,26 @@ __all__ = [
 
 
 _CHECK_FRAMES = ("estimate", "physical")
+_GOAL_REGIONS = ("disc", "line")
+
+
+def _reached_test(cfg: "RunConfig", start: np.ndarray, goal: np.ndarray) -> Callable[[np.ndarray], bool]:
+    """pos (3,) -> reached, for cfg.goal_region (see RunConfig)."""
+    if cfg.goal_region == "disc":
+        return lambda pos: bool(np.linalg.norm(pos - goal) <= cfg.goal_tolerance_m)
+    d = np.asarray(goal[:2], dtype=float) - start[:2]
+    length = float(np.hypot(d[0], d[1]))
+    if length == 0.0:
+        raise ValueError("run.goal_region 'line' needs a goal away from the start")
+    axis = d / length
+    target = length - cfg.goal_tolerance_m
+    return lambda pos: bool(float(np.dot(pos[:2] - start[:2], axis)) >= target)
 
 
 class Termination(str, enum.Enum):
     """Why a run ended."""
 
-    REACHED = "reached"  # within goal_tolerance_m of the final waypoint
+    REACHED = "reached"  # within goal_tolerance_m of the final waypoint (or past the line: RunConfig.goal_region)
     COLLISION = "collision"  # the body touched the world
     STUCK = "stuck"  # no progress for stuck_window_s (a local minimum, or an impassable obstacle)
     TIMEOUT = "timeout"  # duration_s elapsed
@@ -116,6 +130,10 @@ class RunConfig:
     yaw (:class:`~pcmpc.sim.body.VehicleBody`; e.g. the Jackal's
     :data:`~pcmpc.sim.body.JACKAL_FOOTPRINT_M`). body_radius_m then only sizes the
     vehicle's own disc in the unseen-space check (at least the footprint's outer radius).
+    goal_region: what counts as reached: "disc" (within goal_tolerance_m of the final
+    waypoint, as always) or "line" (the far end: the progress along the horizontal
+    start -> goal direction is at least |goal - start| - goal_tolerance_m, wherever across
+    it; for commands that do not aim at the goal, e.g. a teleop's straight command).
     """
 
     duration_s: float = 30.0
@@ -139,6 +157,7 @@ class RunConfig:
     stop_at_goal: bool = True
     stamp_on_arrival: bool = False
     footprint_m: Any = None
+    goal_region: str = "disc"
 
     def __post_init__(self) -> None:
         for name in ("duration_s", "goal_tolerance_m", "body_radius_m"):
@@ -159,6 +178,8 @@ class RunConfig:
             raise ValueError(f"run.stamped must be true, false or None, got {self.stamped!r}")
         if self.footprint_m is not None:
             object.__setattr__(self, "footprint_m", VehicleBody(footprint_m=self.footprint_m).footprint_m)
+        if self.goal_region not in _GOAL_REGIONS:
+            raise ValueError(f"run.goal_region must be one of {_GOAL_REGIONS}, got {self.goal_region!r}")
 
     @property
     def body(self) -> VehicleBody:
@@ -408,6 +429,7 @@ def run_closed_loop(
     drive.reset()
     state = plant.reset(start, np.zeros(3), start_yaw_rad)
     goal = waypoints.final.position_m
+    reached = _reached_test(cfg, start, np.asarray(goal, dtype=float))
     latency = cfg.scan_latency_s
     schedule = ScanSchedule(
         cfg.scan_period_s if cfg.scan_period_s is not None else ts,
@@ -487,7 +509,7 @@ def run_closed_loop(
             termination = Termination.COLLISION
             if cfg.stop_on_collision:
                 break
-        if cfg.stop_at_goal and np.linalg.norm(pos - goal) <= cfg.goal_tolerance_m:
+        if cfg.stop_at_goal and reached(pos):
             termination = Termination.REACHED if termination is not Termination.COLLISION else termination
             break
         if window and k + 1 >= window:

@@ -30,7 +30,7 @@ import numpy as np
 from ...config import ControllerConfig
 from .barn import BARN_TIME_LIMIT_S, barn_run_reference, barn_score
 from .executors import run_pending
-from .specs import SCHEMA, BatchSpec, RunSpec, plan_runs
+from .specs import SCHEMA, TELEOP, BatchSpec, RunSpec, plan_runs
 from .store import RESULTS_FILE, finished_records
 from .summary import summarize, write_summary
 from .worldsets import WorldSet, load_world_entry
@@ -76,9 +76,19 @@ def _build_and_run(spec: RunSpec):
         stuck_window_s=spec.stuck_window_s,
         seed=spec.seed,
         footprint_m=spec.footprint_m,
+        goal_region="line" if spec.controller in TELEOP else "disc",
     )
     if spec.controller == "pcmpc":
         controller = BackupController(cfg)
+    elif spec.controller == "pcmpc_filter":
+        from ..teleop import PcmpcTeleopFilter
+
+        controller = PcmpcTeleopFilter(BackupController(cfg))
+    elif spec.controller == "collision_monitor_teleop":
+        from ..baselines import CollisionMonitorConfig
+        from ..teleop import TeleopCollisionMonitor
+
+        controller = TeleopCollisionMonitor(CollisionMonitorConfig(**(spec.baseline or {})))
     else:
         from ..baselines import make_baseline
 
@@ -173,6 +183,10 @@ def execute_run(spec: RunSpec | Mapping[str, Any]) -> dict[str, Any]:
         time_s=m["time_to_goal_s"] if reached else None,
     )
     rec.update({k: m[k] for k in _METRIC_FIELDS})
+    # How far along start -> goal the run got (m; the teleop runs' "distance along the corridor").
+    start, goal = np.asarray(spec.pair.start_m, dtype=float)[:2], np.asarray(spec.pair.goal_m, dtype=float)[:2]
+    axis = (goal - start) / max(float(np.linalg.norm(goal - start)), 1e-12)
+    rec["progress_m"] = float(np.max((log.trajectory_m()[:, :2] - start) @ axis, initial=0.0))
     if planner is not None:
         rec["planner_replans"] = planner.replans
         rec["planner_no_route"] = planner.no_route

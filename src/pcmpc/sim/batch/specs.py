@@ -8,7 +8,9 @@ altitude; ``ground``: the kinematic model with z locked, see
 :class:`~pcmpc.sim.plants.GroundPlant`; ``diff_drive``: the Jackal-like differential-drive
 base; ``ackermann``: a car-like base), a controller (``pcmpc`` with a configuration —
 default the shipped ``configs/ground_robot.yaml`` — or a baseline, ``dwa`` /
-``collision_monitor``, :mod:`pcmpc.sim.baselines`), the vehicle body checked for
+``collision_monitor``, :mod:`pcmpc.sim.baselines`; or a filter on a teleop-like straight
+command, ``pcmpc_filter`` / ``collision_monitor_teleop``, :mod:`pcmpc.sim.teleop`, reached
+past the far end), the vehicle body checked for
 collisions (a disc or a footprint polygon), the lidar, and an optional high-level waypoint
 source (``planner="gap"``: :mod:`pcmpc.sim.local_planner`).
 
@@ -37,6 +39,7 @@ from .worldsets import StartGoal, WorldEntry, WorldSet, load_pairs_file, resolve
 __all__ = [
     "PLANTS",
     "CONTROLLERS",
+    "TELEOP",
     "OUTCOMES",
     "PLANNERS",
     "SCHEMA",
@@ -50,7 +53,10 @@ __all__ = [
 #: plant names (:func:`pcmpc.sim.plants.make_plant`)
 PLANTS = ("kinematic", "quadrotor", "ground", "diff_drive", "ackermann")
 #: controllers a batch can run: the backup controller and the baselines
-CONTROLLERS = ("pcmpc", "dwa", "collision_monitor")
+CONTROLLERS = ("pcmpc", "dwa", "collision_monitor", "pcmpc_filter", "collision_monitor_teleop")
+#: controllers driven by a teleop-like straight command instead of the goal (pcmpc.sim.teleop):
+#: reached = past the far end (RunConfig.goal_region "line")
+TELEOP = ("pcmpc_filter", "collision_monitor_teleop")
 #: what a record's ``outcome`` can be
 OUTCOMES = ("success", "collision", "stuck", "timeout", "error")
 #: high-level waypoint sources
@@ -229,11 +235,15 @@ class BatchSpec:
                 raise ValueError(f"controller must be one of {', '.join(CONTROLLERS)}, got {c!r}")
         if len(set(ctrls)) != len(ctrls):
             raise ValueError(f"controllers must not repeat, got {ctrls}")
-        if any(c != "pcmpc" for c in ctrls) and self.plant != "diff_drive":
+        if "pcmpc_filter" in ctrls and self.plant not in ("diff_drive", "ackermann"):
+            raise ValueError(f"pcmpc_filter sends a body twist (v, w): use --plant diff_drive or ackermann, "
+                             f"not {self.plant!r}")
+        if any(c not in ("pcmpc", "pcmpc_filter") for c in ctrls) and self.plant != "diff_drive":
             # Both baselines plan for a differential-drive base (turns in place, the
             # Jackal's footprint and limits); a car-like base answers a turn in place with
             # steering 0, so their numbers there would measure the mismatch, not the planner.
-            raise ValueError(f"the baselines ({', '.join(c for c in ctrls if c != 'pcmpc')}) are differential-drive "
+            raise ValueError(f"the baselines ({', '.join(c for c in ctrls if c not in ('pcmpc', 'pcmpc_filter'))}) "
+                             "are differential-drive "
                              f"planners: use --plant diff_drive, not {self.plant!r}")
         if self.planner not in PLANNERS:
             raise ValueError(f"planner must be one of {', '.join(PLANNERS)}, got {self.planner!r}")
@@ -277,7 +287,8 @@ def plan_runs(spec: BatchSpec) -> tuple[list[RunSpec], list[WorldSet]]:
         opts = {"inflation_m": d_s, "cruise_speed_mps": 0.8, "goal_radius_m": 1.0}
         opts.update(dict(spec.planner_options))
         planner_dict = dataclasses.asdict(PlannerConfig(**opts))
-    baselines = {c: _baseline_dict(c, spec.baseline_options.get(c, {})) for c in spec.controllers if c != "pcmpc"}
+    baselines = {c: _baseline_dict(c, spec.baseline_options.get(c, {})) for c in spec.controllers
+                 if c not in ("pcmpc", "pcmpc_filter")}
     footprint = None
     if spec.footprint_m is not None:
         from ..body import VehicleBody
@@ -312,7 +323,7 @@ def plan_runs(spec: BatchSpec) -> tuple[list[RunSpec], list[WorldSet]]:
                         runs.append(
                             RunSpec(
                                 set_name=ws.name, world=entry, pair=pair, seed=int(seed), plant=spec.plant,
-                                config=cfg_dict, config_name=label if ctrl == "pcmpc" else ctrl,
+                                config=cfg_dict, config_name=label if ctrl in ("pcmpc", "pcmpc_filter") else ctrl,
                                 duration_s=float(spec.duration_s),
                                 goal_tolerance_m=float(tol), body_radius_m=float(spec.body_radius_m),
                                 lidar=lidar_dict, planner=planner_dict, stuck_window_s=float(spec.stuck_window_s),
@@ -327,4 +338,6 @@ def _baseline_dict(name: str, options: Mapping[str, Any]) -> dict:
     """The configuration fields of the baseline ``name`` with ``options`` applied (validated)."""
     from ..baselines import baseline_config
 
-    return dataclasses.asdict(baseline_config(name, **dict(options)))
+    # The teleop collision monitor is the collision_monitor's polygons on another command.
+    base = "collision_monitor" if name == "collision_monitor_teleop" else name
+    return dataclasses.asdict(baseline_config(base, **dict(options)))
