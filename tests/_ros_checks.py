@@ -703,6 +703,8 @@ class FilterScenario:
     stamped: bool
     cmd_timeout_s: float = 0.3
     state_topic: str = "/filter_state"  # ROS 2 spelling ("~/filter_state": the node's private one)
+    #: further node parameters (name, YAML value text), e.g. a ground model's
+    extra_params: tuple[tuple[str, str], ...] = ()
 
     def scan_ranges(self, post: bool) -> np.ndarray:
         b = self.base
@@ -726,7 +728,7 @@ pcmpc_backup_controller:
     filter_state_topic: {self.state_topic}
     world_frame: odom
     log_throttle_s: 0.2
-"""
+""" + "".join(f"    {name}: {value}\n" for name, value in self.extra_params)
 
 
 class FilterDriver(Driver):
@@ -739,7 +741,7 @@ class FilterDriver(Driver):
                  stamp_s: Callable[[Any], float], clock_s: Callable[[], float]):
         super().__init__(fs.base, types, stamp, stamp_s, clock_s)
         self.fs = fs
-        self.rec.update({"out": [], "state": []})
+        self.rec.update({"out": [], "state": [], "cmd_sent": []})  # cmd_sent: driver times of the commands
 
     def on_out(self, m) -> None:
         t = m.twist if self.fs.stamped else m
@@ -752,6 +754,7 @@ class FilterDriver(Driver):
         self.rec["state"].append([self.now_rel(), self.phase, json.loads(m.data)])
 
     def cmd_msg(self, twist, stamp_offset_s=0.0):
+        self.rec["cmd_sent"].append(self.now_rel())
         if self.fs.stamped:
             m = self.types.TwistStamped()
             m.header.stamp = self._stamp(stamp_offset_s)
@@ -771,7 +774,9 @@ class FilterDriver(Driver):
             ("f_waiting", 0.8, {"scan": free, "odom": self.odom_msg}),
             ("f_free", 1.5, {"scan": free, "odom": self.odom_msg, "cmd": lambda: self.cmd_msg(fs.cmd_free)}),
             ("f_post", 1.5, {"scan": post, "odom": self.odom_msg, "cmd": lambda: self.cmd_msg(fs.cmd_toward)}),
-            ("f_cmd_stopped", 1.2, {"scan": post, "odom": self.odom_msg}),
+            # Long enough for the stop to come late on a loaded machine and still be
+            # seen held (filter_stops_on_a_stale_command).
+            ("f_cmd_stopped", 1.8, {"scan": post, "odom": self.odom_msg}),
         ]
         if fs.stamped:  # commands received on time but stamped 2 timeouts ago
             out.append(("f_old_stamps", 1.0, {"scan": free, "odom": self.odom_msg,
@@ -833,9 +838,30 @@ def filter_bends_at_the_post(rec, fs):
 
 
 def filter_stops_on_a_stale_command(rec, fs):
-    out, states = filter_outputs(rec, "f_cmd_stopped", fs.cmd_timeout_s + fs.base.settle_s)
+    # The driver's last command went out just before this phase (cmd_sent); the node holds
+    # it for cmd_timeout_s after receiving it, then stops. The stop is polled for, not
+    # sampled at a fixed time: on a loaded machine the last command's delivery and the
+    # node's ticks come late by a few periods (a fixed window at cmd_timeout_s + settle_s
+    # failed 2 of 4 runs). What must hold: never before the timeout (the command was
+    # received after it was sent), within the timeout + the settling + a lag of at most 5
+    # periods, then zero outputs and "stopped" states to the end of the phase (>= 4), and
+    # before it the held command, still bent by the post.
+    period = 1.0 / fs.base.rate_hz
+    start = {p[0]: p[1] for p in rec["phases"]}["f_cmd_stopped"]
+    last_sent = max(t for t in rec["cmd_sent"] if t < start)
+    states = _rows_in(rec, "state", "f_cmd_stopped", 0.0)
+    stops = [i for i, r in enumerate(states) if r[2]["state"] == "stopped" and "cmd_vel_timeout_s" in r[2]["reason"]]
+    assert stops, [r[2] for r in states[-3:]]
+    t_stop = states[stops[0]][0]
+    assert t_stop >= last_sent + fs.cmd_timeout_s - 1e-3, (t_stop, last_sent)
+    assert t_stop <= last_sent + fs.cmd_timeout_s + fs.base.settle_s + 5 * period, (t_stop - last_sent, states[:3])
+    after = [r[2] for r in states[stops[0]:]]
+    assert len(after) >= 4 and all(s["state"] == "stopped" and "cmd_vel_timeout_s" in s["reason"] for s in after), after
+    assert all(r[2]["state"] == "bent" for r in states[:stops[0]]), [r[2] for r in states[:stops[0]]]
+    # The outputs from that tick on (the state and the twist of a tick go out together; half
+    # a period absorbs their delivery order).
+    out = np.array([r[2:8] for r in _rows_in(rec, "out", "f_cmd_stopped", 0.0) if r[0] >= t_stop + 0.5 * period])
     assert len(out) >= 4 and not np.any(out), out
-    assert states and all(s["state"] == "stopped" and "cmd_vel_timeout_s" in s["reason"] for s in states), states[:2]
     assert rec["node_log"].count("stopping: no command for") == 1, rec["node_log"][-2000:]  # once per episode
 
 
@@ -859,6 +885,20 @@ def filter_output_frames(rec, fs):
     if fs.stamped:
         stamps = np.array([r[9] for r in rec["out"]])
         assert np.all(np.diff(stamps) > 0), "TwistStamped outputs must be stamped in tick order"
+
+
+def filter_steers_a_diff_drive_base(rec, fs):
+    """A diff-drive model (``fs.extra_params``): the safe command passes bit for bit, the one
+    toward the post is bent as a diff-drive base can take it: never faster, turned away
+    from the post (yaw rate of sign ``turn_sign``), no lateral or other component added."""
+    filter_passes_a_safe_command(rec, fs)
+    out, states = filter_outputs(rec, "f_post", fs.base.settle_s)
+    cmd = np.array(fs.cmd_toward)
+    assert len(out) >= 8, out
+    assert all(s["state"] == "bent" and "safety distance" in s["reason"] for s in states), states[:3]
+    assert np.all((out[:, 0] > 0.0) & (out[:, 0] <= cmd[0])), out  # never faster; not stopped
+    assert np.all(fs.turn_sign * (out[:, 5] - cmd[5]) > 0.05), out  # turned away from the post
+    assert np.all(out[:, 1:5] == cmd[1:5]), out  # what the model does not predict passes as commanded
 
 
 #: the filter-mode checks both middlewares' tests run on each variant (Twist, TwistStamped)

@@ -61,6 +61,13 @@ FILTER = {stamped: checks.FilterScenario(
     base=dataclasses.replace(SCENARIO, v_body_mps=(0.5, 0.0, 0.0)), post_c_m=(1.3, 0.15), post_r_m=0.3,
     cmd_free=(0.8, 0.0, 0.0, 0.0, 0.0, 0.1), cmd_toward=(0.8, 0.0, 0.0, 0.0, 0.0, 0.1), turn_sign=-1.0,
     stamped=stamped) for stamped in (False, True)}
+FILTER = {"twist": FILTER[False], "stamped": FILTER[True]}
+# The diff-drive model with the Jackal's rectangle (0.08 m of clearance): the post farther
+# (1.8 m) as the base turns more slowly than the holonomic point moves sideways; straight
+# ahead at 0.8 m/s is bent right (yaw rate < 0), (0.8, w 0.1) with no post passes.
+FILTER["diff_drive"] = dataclasses.replace(
+    FILTER["twist"], post_c_m=(1.8, 0.15), cmd_toward=(0.8, 0.0, 0.0, 0.0, 0.0, 0.0),
+    extra_params=(("model.kind", "diff_drive"), ("footprint.kind", "polygon"), ("safety.distance_m", "0.08")))
 
 
 # --- the driver (runs inside the namespace) ----------------------------------------------
@@ -128,7 +135,7 @@ def _filter_driver(out_path: str, params_path: str, log_dir: str, stamped: str) 
     from sensor_msgs.msg import LaserScan
     from std_msgs.msg import String
 
-    fs = FILTER[stamped == "stamped"]
+    fs = FILTER[stamped]
     node_log = open(Path(log_dir) / "node.log", "w")
     proc = subprocess.Popen([PYTHON, "-m", "pcmpc.ros.ros2_node", "--ros-args", "--params-file", params_path],
                             stdout=node_log, stderr=subprocess.STDOUT, cwd=REPO)
@@ -302,18 +309,22 @@ def test_run_time(run):
 # --- filter mode: cmd_vel_in -> cmd_vel_out, Twist and TwistStamped --------------------------------
 
 
-@pytest.fixture(scope="module", params=["twist", "stamped"])
-def filter_run(request, tmp_path_factory):
-    fs = FILTER[request.param == "stamped"]
-    tmp = tmp_path_factory.mktemp(f"ros2_filter_{request.param}")
+def _run_filter(variant, tmp_path_factory):
+    fs = FILTER[variant]
+    tmp = tmp_path_factory.mktemp(f"ros2_filter_{variant}")
     (tmp / "params.yaml").write_text(fs.params_yaml())
     out = tmp / "out.json"
     inner = (f"ip link set lo up && exec {PYTHON} {Path(__file__).resolve()} --filter-driver {out} "
-             f"{tmp / 'params.yaml'} {tmp} {request.param}")
+             f"{tmp / 'params.yaml'} {tmp} {variant}")
     proc = subprocess.run(["unshare", "-n", "bash", "-c", inner], env=netns_env(tmp), capture_output=True,
                           text=True, timeout=120, cwd=REPO)
     assert proc.returncode == 0 and out.exists(), f"filter driver failed:\n{proc.stdout}\n{proc.stderr}"
     return fs, json.loads(out.read_text())
+
+
+@pytest.fixture(scope="module", params=["twist", "stamped"])
+def filter_run(request, tmp_path_factory):
+    return _run_filter(request.param, tmp_path_factory)
 
 
 @pytest.mark.parametrize("check", checks.FILTER_CHECKS, ids=lambda f: f.__name__)
@@ -330,10 +341,17 @@ def test_filter_mode_stale_stamps(filter_run):
     checks.filter_stops_on_old_stamps(rec, fs)
 
 
+def test_filter_mode_diff_drive(tmp_path_factory):
+    # One run, one check (these runs are slow): the ground model's filter through the node.
+    fs, rec = _run_filter("diff_drive", tmp_path_factory)
+    checks.node_started_and_survived(rec)
+    checks.filter_steers_a_diff_drive_base(rec, fs)
+
+
 if __name__ == "__main__":  # the drivers, inside the network namespace
     if len(sys.argv) == 6 and sys.argv[1] == "--driver":
         sys.exit(_driver(*sys.argv[2:]))
     if len(sys.argv) == 6 and sys.argv[1] == "--filter-driver":
         sys.exit(_filter_driver(*sys.argv[2:]))
     sys.exit("usage: test_ros2.py --driver OUT.json PARAMS.yaml BAD_PARAMS.yaml LOG_DIR\n"
-             "       test_ros2.py --filter-driver OUT.json PARAMS.yaml LOG_DIR twist|stamped")
+             "       test_ros2.py --filter-driver OUT.json PARAMS.yaml LOG_DIR twist|stamped|diff_drive")
