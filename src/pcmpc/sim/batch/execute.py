@@ -30,6 +30,7 @@ import numpy as np
 from ...config import ControllerConfig
 from .barn import BARN_TIME_LIMIT_S, barn_run_reference, barn_score
 from .executors import run_pending
+from .safety import recovery_chatter
 from .specs import SCHEMA, BatchSpec, RunSpec, plan_runs
 from .store import RESULTS_FILE, finished_records
 from .summary import summarize, write_summary
@@ -173,6 +174,9 @@ def execute_run(spec: RunSpec | Mapping[str, Any]) -> dict[str, Any]:
         time_s=m["time_to_goal_s"] if reached else None,
     )
     rec.update({k: m[k] for k in _METRIC_FIELDS})
+    # The chatter measure of the safety campaign, so bench-worlds can check the recovery
+    # target (<= 2 sign changes per second) too; absent from records of older code.
+    rec.update(recovery_chatter(log.command_mps, log.status, log.sample_time_s))
     if planner is not None:
         rec["planner_replans"] = planner.replans
         rec["planner_no_route"] = planner.no_route

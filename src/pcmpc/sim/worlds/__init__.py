@@ -15,7 +15,8 @@ format, each module documenting its format:
   (:func:`load_pedestrian_tracks`).
 
 Moving obstacles (discs and oriented boxes on trajectories) are in :mod:`.moving`;
-seeded generators of walkers and crowds in :mod:`.walkers`.
+seeded generators of walkers and crowds in :mod:`.walkers`; seeded forest stands written
+as Gazebo SDF files (read back through :mod:`.sdf`) in :mod:`.forest`.
 
 :func:`load_world` dispatches on extension and content. Every loader raises
 :class:`WorldFileError` (a ``ValueError``) whose message starts with the file and says
