@@ -40,6 +40,8 @@ def parse(argv=None) -> argparse.Namespace:
     ap.add_argument("--planner", default="none")
     ap.add_argument("--time-budget", type=float, default=10.0, help="solver budget, s (default: %(default)s)")
     ap.add_argument("--duration", type=float, default=100.0, help="simulated s per run (default: %(default)s)")
+    ap.add_argument("--seeds", type=int, nargs="+", default=[0], help="run seeds: lidar / estimate noise (default: 0)")
+    ap.add_argument("--lidar-noise", type=float, default=0.0, metavar="STD_M", help="lidar range noise σ, m (default: 0)")
     ap.add_argument("--workers", "--jobs", type=int, dest="workers", default=1)
     ap.add_argument("--no-progress", action="store_true")
     return ap.parse_args(argv)
@@ -97,7 +99,8 @@ def main(argv=None) -> int:
             sets.append(str(folder))
         records = []
         common = dict(out_dir=out, plant=args.plant, config=args.config, planner=args.planner,
-                      time_budget_s=args.time_budget, duration_s=args.duration, workers=args.workers)
+                      time_budget_s=args.time_budget, duration_s=args.duration, workers=args.workers,
+                      seeds=args.seeds, lidar={"range_noise_std_m": args.lidar_noise} if args.lidar_noise else {})
         for folder in sets:
             res = run_batch(BatchSpec(worlds=[folder], pairs_file=Path(folder) / "pairs.yaml", **common),
                             progress=not args.no_progress)
