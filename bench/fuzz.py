@@ -12,6 +12,11 @@ seed so they can be replayed.
 
     .venv/bin/python bench/fuzz.py --calls 1000000          # the issue's size (~15-30 min here)
     .venv/bin/python bench/fuzz.py --calls 20000 --seed 3
+    .venv/bin/python bench/fuzz.py --calls 500000 --start 500000 --checkpoint 50000   # the second half
+
+Calls are independent in blocks of ``--new-controller-every``: call i draws from
+``default_rng([seed, i])`` and the controller is fresh at every multiple of the block, so
+``--start`` (a multiple of it) splits a long run into pieces that together make the same calls.
 """
 
 from __future__ import annotations
@@ -109,7 +114,14 @@ def main(argv=None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--new-controller-every", type=int, default=500,
                     help="a fresh controller every K calls (state: warm start, tracks, memory)")
+    ap.add_argument("--start", type=int, default=0,
+                    help="index of the first call, a multiple of --new-controller-every: calls [start, start + calls) "
+                         "are then exactly those of one longer run, so a long run can be split or continued")
+    ap.add_argument("--checkpoint", type=int, default=0, metavar="K",
+                    help="print the running counts every K calls (a killed run still tells what it covered)")
     args = ap.parse_args(argv)
+    if args.start < 0 or args.start % args.new_controller_every:
+        ap.error(f"--start must be a multiple of --new-controller-every ({args.new_controller_every}), got {args.start}")
     from pcmpc import BackupController, ControllerConfig
 
     cfg = ControllerConfig()
@@ -119,7 +131,7 @@ def main(argv=None) -> int:
     t0 = time.perf_counter()
     ctrl = None
     with progress(args.calls, "fuzzed calls", unit="call") as bar:
-        for i in range(args.calls):
+        for i in range(args.start, args.start + args.calls):
             if i % args.new_controller_every == 0:
                 ctrl = BackupController(cfg)
             rng = np.random.default_rng([args.seed, i])
@@ -146,13 +158,17 @@ def main(argv=None) -> int:
                 if len(defects) < 10:
                     defects.append((i, f"{type(exc).__name__}: {exc}"))
             bar.update(1)
+            if args.checkpoint and (i + 1 - args.start) % args.checkpoint == 0:
+                print(f"# checkpoint: calls [{args.start}, {i + 1}): {counts}, {time.perf_counter() - t0:.0f} s",
+                      flush=True)
     wall = time.perf_counter() - t0
     print(f"# Fuzzed BackupController.step — {machine_line()}")
     print(f"# command: {command_line(argv)}")
     print()
     print("| calls | ValueError naming an argument | finite in-box command | defects | wall s | calls / s |")
     print("| --- | --- | --- | --- | --- | --- |")
-    print(f"| {args.calls} | {counts['value_error']} | {counts['command']} | {counts['defect']} | {wall:.0f} | "
+    first = f" [{args.start}, {args.start + args.calls})" if args.start else ""
+    print(f"| {args.calls}{first} | {counts['value_error']} | {counts['command']} | {counts['defect']} | {wall:.0f} | "
           f"{args.calls / wall:.0f} |")
     for i, what in defects:
         print(f"- call {i} (replay: `np.random.default_rng([{args.seed}, {i}])`): {what}")
