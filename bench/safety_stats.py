@@ -4,7 +4,7 @@ kinematic and the quadrotor plants, on a process pool or a Dask cluster, resumab
     .venv/bin/python bench/safety_stats.py                          # 400 runs, process pool
     .venv/bin/python bench/safety_stats.py --runs 10000 --dask      # a Dask LocalCluster
     .venv/bin/python bench/safety_stats.py --runs 10000 --scheduler tcp://10.0.0.5:8786
-    .venv/bin/python bench/safety_stats.py --walkers 0 3 --lidar-presets default_360 sick_180
+    .venv/bin/python bench/safety_stats.py --walkers 0 3 --lidar-presets default_360 sick_180 --by walkers lidar_preset
 
 Run i uses world seed i // (number of plants) and plant i % (number of plants): every world
 is driven by each plant once, with the same faults (drawn from the world seed: lidar noise
@@ -28,6 +28,7 @@ from _common import command_line, machine_line  # noqa: E402  (bench/ is on sys.
 
 from pcmpc.sim.batch import LOCAL_CLUSTER
 from pcmpc.sim.batch.safety import (
+    SAFETY_GROUPS,
     SAFETY_PLANTS,
     FaultRanges,
     plan_safety_runs,
@@ -69,6 +70,8 @@ def parse(argv=None) -> argparse.Namespace:
     ap.add_argument("--lidar-presets", nargs="+", default=list(d.lidar_presets), metavar="NAME",
                     help="sensors drawn per world: default_360, ust10_270, sick_180, depth_camera_87 (partial fields of view)")
     ap.add_argument("--no-faults", action="store_true", help="no faults at all (a baseline)")
+    ap.add_argument("--by", nargs="+", default=[], choices=SAFETY_GROUPS,
+                    help="also print the tables per plant x these groups (walkers: with / without; lidar_preset)")
     ap.add_argument("--retry-errors", action="store_true", help="rerun the runs recorded with outcome 'error'")
     ap.add_argument("--no-progress", action="store_true")
     return ap.parse_args(argv)
@@ -112,6 +115,8 @@ def main(argv=None) -> int:
         head += (f"Note: these records come from {len(digests)} versions of the code (code_digest); "
                  "use a fresh --out to measure one version.\n\n")
     text = head + safety_markdown(safety_rows(records))
+    if args.by:
+        text += f"\nBy plant x {' x '.join(args.by)}:\n\n" + safety_markdown(safety_rows(records, by=args.by))
     print(text)
     (Path(args.out) / "summary.md").write_text(text)
     return 0

@@ -48,6 +48,7 @@ __all__ = [
     "recovery_chatter",
     "execute_safety_run",
     "run_safety_campaign",
+    "SAFETY_GROUPS",
     "safety_rows",
     "safety_markdown",
 ]
@@ -344,15 +345,37 @@ def run_safety_campaign(
     return [by_key[s.key] for s in specs if s.key in by_key], len(new)
 
 
-def safety_rows(records: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
-    """One row per plant: runs, errors, collisions (runs with contact), outcomes, minimum
+#: what :func:`safety_rows` can group by besides the plant: whether the world had walkers,
+#: and the sensor drawn (partial fields of view)
+SAFETY_GROUPS = ("walkers", "lidar_preset")
+
+
+def _group_label(rec: Mapping[str, Any], by: Sequence[str]) -> str:
+    parts = [rec["plant"]]
+    for g in by:
+        if g == "walkers":
+            parts.append("walkers" if rec["faults"]["walkers"] else "no walkers")
+        else:
+            parts.append(str(rec["faults"]["lidar_preset"]))
+    return ", ".join(parts)
+
+
+def safety_rows(records: Sequence[Mapping[str, Any]], by: Sequence[str] = ()) -> list[dict[str, Any]]:
+    """One row per plant (and per value of each ``by`` of :data:`SAFETY_GROUPS`, e.g. the
+    runs with and without walkers apart; the row's ``plant`` is then "kinematic, walkers"):
+    runs, errors, collisions (runs with contact), outcomes, minimum
     clearance min / p0.1 / p1 / median (m, centre distance; numpy's linear percentiles),
     runs below d_s - 1 cm / d_s - 5 cm, fallback / recovery rates (share of steps, share of
     runs), chatter in recovery (runs with recovery, the worst chatter_max_per_1s, runs above
-    2 per s, the median of chatter_per_s), mean wall time per run."""
+    2 per s, the median of chatter_per_s), mean wall time per run. Raises ValueError for an
+    unknown ``by``."""
+    bad = [g for g in by if g not in SAFETY_GROUPS]
+    if bad:
+        raise ValueError(f"by must hold names of {SAFETY_GROUPS}, got {list(by)!r}")
     rows = []
-    for plant in dict.fromkeys(r["plant"] for r in records):
-        rs = [r for r in records if r["plant"] == plant]
+    labels = {id(r): _group_label(r, by) for r in records}
+    for plant in dict.fromkeys(labels.values()):
+        rs = [r for r in records if labels[id(r)] == plant]
         ok = [r for r in rs if r.get("outcome") != "error"]
         row: dict[str, Any] = {"plant": plant, "runs": len(rs), "errors": len(rs) - len(ok)}
         row["collision_runs"] = sum(1 for r in ok if r["collisions"] > 0)
