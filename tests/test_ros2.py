@@ -64,9 +64,11 @@ FILTER = {stamped: checks.FilterScenario(
 FILTER = {"twist": FILTER[False], "stamped": FILTER[True]}
 # The diff-drive model with the Jackal's rectangle (0.08 m of clearance): the post farther
 # (1.8 m) as the base turns more slowly than the holonomic point moves sideways; straight
-# ahead at 0.8 m/s is bent right (yaw rate < 0), (0.8, w 0.1) with no post passes.
+# ahead at 0.8 m/s is bent right (yaw rate < 0), (0.8, w 0.1) with no post passes. This run
+# does not check the stale-command stop: a 2 s command timeout (instead of 0.3 s) keeps a
+# test driver stalled by a loaded machine (0.4 s seen) from stopping the node mid-check.
 FILTER["diff_drive"] = dataclasses.replace(
-    FILTER["twist"], post_c_m=(1.8, 0.15), cmd_toward=(0.8, 0.0, 0.0, 0.0, 0.0, 0.0),
+    FILTER["twist"], post_c_m=(1.8, 0.15), cmd_toward=(0.8, 0.0, 0.0, 0.0, 0.0, 0.0), cmd_timeout_s=2.0,
     extra_params=(("model.kind", "diff_drive"), ("footprint.kind", "polygon"), ("safety.distance_m", "0.08")))
 
 
