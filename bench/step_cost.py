@@ -98,7 +98,7 @@ class _Recorder(_Timed):
 
 
 #: the argument types of BackupController.step that are pcmpc classes: (module, name)
-_CLASSES = (("cloud", "LaserScan"), ("controller", "Waypoint"), ("perception.types", "FieldOfView"),
+_CLASSES = (("cloud", "LaserScan"), ("command", "Waypoint"), ("perception.types", "FieldOfView"),
             ("perception.types", "Pose2D"))
 
 
