@@ -143,3 +143,36 @@ def test_absurd_stamps_and_ages_are_refused_by_name():
         ctrl.step([0, 0, 0], [3, 0, 0], CLOUD, stamp_s=0.0, sensor_pose=[0.1, math.inf, 0.0])
     with pytest.raises(ValueError, match="time_budget_s"):
         ctrl.step([0, 0, 0], [3, 0, 0], CLOUD, stamp_s=0.0, time_budget_s=1e300)
+
+
+def test_huge_opposite_yaws_interpolate_without_overflow():
+    # Fuzzed-call defect (bench/fuzz.py, 10^6 calls, calls 771311 and 859478 of seed 0):
+    # yaw_rad = 1e308 then -1e308 made a1 - a0 overflow to inf in PoseHistory.at and
+    # math.remainder(inf, 2 pi) raised "math domain error" (a ValueError naming nothing).
+    h = PoseHistory()
+    h.add(0.0, 0.0, 0.0, 1e308)
+    h.add(1.0, 1.0, 0.0, -1e308)
+    x, y, yaw = h.at(0.5)
+    two_pi = 2.0 * math.pi
+    arc = math.remainder(math.remainder(-1e308, two_pi) - math.remainder(1e308, two_pi), two_pi)
+    assert (x, y) == (0.5, 0.0) and yaw == 1e308 + 0.5 * arc and math.isfinite(yaw)
+    # Ordinary yaws interpolate exactly as before (the plain difference, wrapped once).
+    h2 = PoseHistory()
+    h2.add(0.0, 0.0, 0.0, 3.0)
+    h2.add(1.0, 0.0, 0.0, -3.0)
+    assert h2.at(0.25)[2] == 3.0 + 0.25 * math.remainder(-6.0, two_pi)
+
+
+def test_controller_with_huge_opposite_yaws_gives_a_finite_in_box_command():
+    # The same defect through BackupController.step: the older cloud (stamp_s before
+    # odometry_stamp_s) is placed with the pose history between the two huge yaws.
+    cfg = ControllerConfig()
+    ctrl = BackupController(cfg)
+    cloud = np.array([[3.0, 0.5], [3.0, -0.5]])
+    ctrl.step([0.0, 0.0, 0.0], [5.0, 0.0, 1.0], cloud, position_m=[0.0, 0.0, 1.0], yaw_rad=1e308,
+              stamp_s=1.0, odometry_stamp_s=1.0)
+    cmd = ctrl.step([0.0, 0.0, 0.0], [5.0, 0.0, 1.0], cloud, position_m=[0.0, 0.0, 1.0], yaw_rad=-1e308,
+                    stamp_s=1.95, odometry_stamp_s=2.0)
+    v = cmd.velocity_local_mps
+    assert np.all(np.isfinite(cmd.velocity_mps)) and np.all(np.isfinite(v))
+    assert np.all(v >= cfg.limits.lower - 1e-9) and np.all(v <= cfg.limits.upper + 1e-9)

@@ -120,7 +120,13 @@ class PoseHistory:
             t1, x1, y1, a1 = q[k]
             if t0 <= t <= t1:
                 s = 0.0 if t1 == t0 else (t - t0) / (t1 - t0)
-                da = math.remainder(a1 - a0, 2.0 * math.pi)
+                d = a1 - a0
+                if not math.isfinite(d):
+                    # Huge finite yaws of opposite sign (1e308, -1e308: fuzzed input) overflow
+                    # the plain difference; the wrapped angles give the same arc. Only then,
+                    # so every other input interpolates exactly as before.
+                    d = math.remainder(a1, 2.0 * math.pi) - math.remainder(a0, 2.0 * math.pi)
+                da = math.remainder(d, 2.0 * math.pi)
                 return x0 + s * (x1 - x0), y0 + s * (y1 - y0), a0 + s * da
         t1, x1, y1, a1 = q[-1]
         return x1, y1, a1
