@@ -25,7 +25,7 @@ import numpy as np
 
 from ._checks import bounded, finite_float, positive_float, vector
 from .cloud import LaserScan, as_cloud
-from .config import ControllerConfig, Fallback
+from .config import ControllerConfig, Fallback, ModelKind
 from .filter import (FilterState, as_twist, filter_problem_config, filter_reference, hold_reason,
                      model_input_from_twist, output_speed, solve_capped, twist_from_model_input)
 from .models import MotionModel, Trajectory, make_model
@@ -172,11 +172,13 @@ class BackupController:
             if pc.enabled else None
         )
         self._default_fov = FieldOfView.full_circle(pc.memory.max_range_m)
-        # Several starts and the cost-to-go work in the omni model's input space (N, 3); the
-        # terminal cost is in the compiled kernels only (the CasADi / alpaqa backends do not
-        # have it, so a reference backend solves the OCP without it).
+        # Several starts: omni and diff_drive have starts of their own (pcmpc.multistart,
+        # pcmpc.ground_starts); ackermann runs the single start. The cost-to-go is in the
+        # omni kernels only (and not in the CasADi / alpaqa backends, so a reference
+        # backend solves the OCP without it).
         omni = not self.config.model.is_ground
-        self._multistart = MultiStart(self.config.multistart) if self.config.multistart.enabled and omni else None
+        starts = omni or self.config.model.kind is ModelKind.DIFF_DRIVE
+        self._multistart = MultiStart(self.config.multistart) if self.config.multistart.enabled and starts else None
         self._cost_to_go = (self.config.cost_to_go if self.config.cost_to_go.enabled and omni
                             and isinstance(self._solver, PenaltySolver) else None)
         self.reset()

@@ -45,10 +45,12 @@ relative threshold ``multistart.hysteresis_relative`` than the best candidate of
 previous side (and no worse in rank); otherwise the previous side is kept. The remembered
 side is forgotten when nothing blocks the way to the goal.
 
-Start generation works in the omni model's input space (N, 3), m/s, local frame; only
-``detour_starts`` (the polyline as inputs) and the brake start's inputs depend on the
-model: a ground model adds its own ``detour_starts`` (e.g. (v, omega) following the same
-polyline); ``detour_paths``, the sides and the selection are model-free geometry.
+Start generation: only ``model_starts`` (the polylines as inputs) and the brake start's
+inputs depend on the model; ``detour_paths``, the sides and the selection are model-free
+geometry. Omni: ``detour_starts``, velocity vectors along the polyline (N, 3), m/s, local
+frame. diff_drive: pcmpc.ground_starts, (v, w) sequences of a pursuit of the same
+polylines, plus turn-in-place starts toward a goal beside or behind (a unicycle's own
+stationary point at rest; see that module).
 """
 
 from __future__ import annotations
@@ -64,6 +66,7 @@ import numpy as np
 
 from .config import CostToGoConfig, MultiStartConfig
 from .costtogo import excess_field, terminal_excess
+from . import ground_starts
 from .hashgrid import components
 from .problem import Problem
 from .solver import SolveResult, SolveStatus, Solver
@@ -78,6 +81,7 @@ __all__ = [
     "shifted_start",
     "brake_start",
     "detour_starts",
+    "model_starts",
     "side_of",
     "with_cost_to_go",
 ]
@@ -99,8 +103,9 @@ FIELD_MAX_POINTS = 4096
 
 @dataclass(frozen=True)
 class Start:
-    """One start: kind ("warm", "brake", "detour"), inputs_mps (N, 3) m/s local frame, and
-    for a detour its chain of sides (+1 left, -1 right of each blocking cluster passed)."""
+    """One start: kind ("warm", "brake", "detour", "turn"), inputs_mps (N, 3) in the model's
+    input layout (omni: m/s, local frame; diff_drive: (v m/s, w rad/s, 0)), and for a
+    detour its chain of sides (+1 left, -1 right of each blocking cluster passed)."""
 
     kind: str
     inputs_mps: np.ndarray
@@ -214,6 +219,8 @@ def _via_point(x, target, pts, labels, cluster, dd, side, max_bearing):  # pragm
 def _reach_m(problem: Problem) -> float:
     """problem.reach_radii(...)[N] in closed form (plain floats: this runs every step)."""
     cfg = problem.config
+    if cfg.model.is_ground:
+        return ground_starts.ground_reach_m(problem)
     m = cfg.model
     n = cfg.horizon_steps
     beta = 1.0 - m.sample_time_s / m.time_constant_s
@@ -365,6 +372,17 @@ def detour_starts(problem: Problem, paths, z_mps: np.ndarray) -> list[Start]:
     return out
 
 
+def model_starts(problem: Problem, blocking: Blocking, max_count: int, warm_mps: np.ndarray) -> list[Start]:
+    """The model-specific starts beyond the warm and the brake start, in the order they
+    run: omni, ``detour_starts`` of up to max_count detour paths; diff_drive, the pursuit
+    of each detour path, then the turn starts toward the goal (pcmpc.ground_starts)."""
+    paths = detour_paths(blocking, max_count)
+    if not problem.config.model.is_ground:
+        return detour_starts(problem, paths, np.asarray(warm_mps, dtype=float)[:, 2])
+    out = [Start("detour", u, sides) for sides, u in ground_starts.ground_detour_starts(problem, paths)]
+    return out + [Start("turn", u) for u in ground_starts.turn_starts(problem)]
+
+
 @nb.njit(cache=True, nogil=True)
 def _closest_pair(P, pts, labels, cluster):  # pragma: no cover - compiled
     """Indices (j, i) of the closest pair between P[1:] (N+1, >=2) and the points of one
@@ -407,6 +425,7 @@ def _warm_up() -> None:
     _via_point(np.zeros(2), np.array([2.0, 0.0]), pts, labels, 0, 0.5, 1, 1.0)
     _polyline_inputs(np.array([[0.0, 0.0], [1.0, 0.0]]), 1.0, 0.1, np.zeros(2), np.zeros((2, 3)))
     _closest_pair(np.zeros((2, 3)), pts, labels, 0)
+    ground_starts.warm_up()
 
 
 RankFn = Callable[[SolveResult], Sequence[float]]
@@ -477,8 +496,7 @@ class MultiStart:
 
         run(starts[0])
         detours = [
-            st for st in detour_starts(problem, detour_paths(blocking, cfg.max_starts),
-                                       np.asarray(warm_mps, dtype=float)[:, 2])
+            st for st in model_starts(problem, blocking, cfg.max_starts, warm_mps)
             # A one-cluster detour on the warm solution's side would most likely land in
             # the same minimum.
             if not (sides[0] != 0 and st.sides == (sides[0],))
