@@ -122,8 +122,8 @@ def models_table(args) -> int:
     models take the forward component of the instance's velocity)."""
     print()
     print("| model | N | kind | median ms | p95 ms | max ms | max over instances of min over repeats ms "
-          "| median iters | max viol. mm | worst cost / IPOPT | converged |")
-    print("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
+          f"| median iters | max viol. mm | {RATIO_HEADER} | converged |")
+    print("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
     for n in args.horizons:
         instances = make_instances(args.instances, seed=1000, config=ControllerConfig(horizon_steps=n))
         for kind in args.models:
@@ -138,7 +138,7 @@ def models_table(args) -> int:
             rows = run_interleaved(factory, instances, cfg, args.repeats, f"{kind} N={n}")[kind]
             for ikind, st in summarise(rows, ref_costs).items():
                 print(f"| {kind} | {n} | {ikind} | {st['median']:.3f} | {st['p95']:.3f} | {st['max']:.3f} | "
-                      f"{st['worst_best']:.3f} | {st['iters']:.0f} | {st['viol']:.2f} | {st['ratio']:.5f} | "
+                      f"{st['worst_best']:.3f} | {st['iters']:.0f} | {st['viol']:.2f} | {ratio_cells(st['quality'])} | "
                       f"{st['converged']} |")
             sys.stdout.flush()
     return 0
