@@ -180,7 +180,8 @@ class BatchSpec:
     config: path, built-in name, mapping or ControllerConfig (default ``ground_robot``).
     time_budget_s: overrides the solver's time budget (e.g. 10 for runs that never depend
     on the machine's speed). planner: "none" | "gap" (+ planner_options, PlannerConfig
-    fields; inflation defaults to d_s). duration_s: default 100 (BARN's limit).
+    fields; inflation defaults to d_s plus the footprint's covering radius: the distance
+    the body centre keeps). duration_s: default 100 (BARN's limit).
     goal_tolerance_m: default 1.0 for BARN worlds, 0.5 otherwise. body_radius_m: the
     collision disc (default 0.33, the Jackal's circumscribed radius). altitude_m: z of
     every start and goal. lidar: LidarConfig fields (default 360 beams, 10 m).
@@ -274,7 +275,11 @@ def plan_runs(spec: BatchSpec) -> tuple[list[RunSpec], list[WorldSet]]:
     lidar_dict = dataclasses.asdict(LidarConfig(**dict(spec.lidar)))
     planner_dict = None
     if spec.planner == "gap":
-        opts = {"inflation_m": d_s, "cruise_speed_mps": 0.8, "goal_radius_m": 1.0}
+        # The planner plans for the body centre: block what the centre must keep clear of,
+        # d_s plus the footprint's covering radius (0 for the point footprint, where d_s
+        # is the centre's distance). With d_s alone a footprint configuration (jackal:
+        # d_s = 0.08 m of clearance around the body) is routed into gaps 0.16 m wide.
+        opts = {"inflation_m": d_s + cfg.footprint.covering.radius_m, "cruise_speed_mps": 0.8, "goal_radius_m": 1.0}
         opts.update(dict(spec.planner_options))
         planner_dict = dataclasses.asdict(PlannerConfig(**opts))
     baselines = {c: _baseline_dict(c, spec.baseline_options.get(c, {})) for c in spec.controllers if c != "pcmpc"}
