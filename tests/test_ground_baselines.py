@@ -544,8 +544,8 @@ def test_builtin_jackal_config_is_the_diff_drive_model_with_the_jackal_footprint
 
 def test_gap_planner_inflation_is_the_distance_the_body_centre_keeps(tmp_path):
     # The planner plans for the body centre: with the Jackal footprint (d_s = 0.08 m of
-    # clearance around the body, covered by circles of 0.2497 m) it blocks cells within
-    # d_s + 0.2497 m of a point; with the point footprint d_s is the centre's distance.
+    # clearance around the 0.508 x 0.430 m rectangle) it blocks cells within d_s + 0.215 m
+    # (the half-width) of a point; with the point footprint d_s is the centre's distance.
     from pcmpc.sim.batch.barn import default_barn_dir
     from pcmpc.sim.batch.specs import BatchSpec, plan_runs, resolve_config
 
@@ -556,6 +556,5 @@ def test_gap_planner_inflation_is_the_distance_the_body_centre_keeps(tmp_path):
         cfg, _ = resolve_config(name)
         runs, _ = plan_runs(BatchSpec(worlds=["barn:5"], barn_dir=barn, out_dir=tmp_path, planner="gap",
                                       config=name, plant="diff_drive"))
-        expected = cfg.safety.distance_m + cfg.footprint.covering.radius_m
-        assert runs[0].planner["inflation_m"] == pytest.approx(expected)
-    assert resolve_config("jackal")[0].footprint.covering.radius_m == pytest.approx(0.2497, abs=1e-4)
+        half = 0.215 if name == "jackal" else 0.0
+        assert runs[0].planner["inflation_m"] == pytest.approx(cfg.safety.distance_m + half)
