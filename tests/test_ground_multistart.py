@@ -22,8 +22,12 @@ from pcmpc.multistart import MultiStart, blocking_clusters, model_starts
 from pcmpc.problem import Problem
 from pcmpc.solver import PenaltySolver
 
-def _jackal(enabled: bool = True):
+def _jackal(enabled: bool = True, speed_min_mps: float | None = None):
     cfg = load_config(Path(pcmpc.__file__).parent / "configs" / "jackal.yaml")
+    if speed_min_mps is not None:
+        m = cfg.model
+        cfg = dataclasses.replace(cfg, model=dataclasses.replace(
+            m, diff_drive=dataclasses.replace(m.diff_drive, speed_min_mps=speed_min_mps)))
     # A generous budget: every solve runs to its caps, never to the clock (deterministic).
     return dataclasses.replace(cfg, multistart=MultiStartConfig(enabled=enabled),
                                solver=dataclasses.replace(cfg.solver, time_budget_s=10.0))
@@ -118,16 +122,31 @@ def test_multistart_turns_away_from_a_symmetric_wall_where_the_single_start_stop
     # gradient, no yaw-rate gradient by symmetry); the multi-start leaves the axis within
     # a few steps of reaching the wall. Without a cost-to-go the 2 s horizon does not
     # see the goal around the wall, so "passes" here means: it leaves the saddle (it
-    # turns and moves sideways), not that it reaches the goal.
+    # turns and moves sideways), not that it reaches the goal. Reverse allowed (the box
+    # symmetric about v = 0, as before configs/jackal.yaml went forward only): forward
+    # only, the single start leaves the axis here too once the speed's lower bound is
+    # active, so the symmetric saddle is shown with the symmetric box.
     wall = _wall_points([1.5, -0.7], [1.5, 0.7], 0.03)
-    single = _closed_loop(_jackal(False), wall, [5, 0, 0], [0.8, 0, 0], 40)
-    multi = _closed_loop(_jackal(True), wall, [5, 0, 0], [0.8, 0, 0], 40)
+    single = _closed_loop(_jackal(False, -0.5), wall, [5, 0, 0], [0.8, 0, 0], 40)
+    multi = _closed_loop(_jackal(True, -0.5), wall, [5, 0, 0], [0.8, 0, 0], 40)
     assert np.abs(single[:, 1]).max() < 1e-6
     assert single[-1, 0] == pytest.approx(single[-10, 0], abs=1e-3)  # stopped
     # Same approach until the wall blocks the warm start's way (the first ~12 steps),
     # then off the axis by more than the side deadband (5 cm) within 20 steps.
     assert np.abs(multi[:20, 1]).max() > 0.05
     assert np.abs(multi[:, 1]).max() > 0.25
+
+
+def test_jackal_never_backs_up_toward_a_waypoint_behind():
+    # configs/jackal.yaml is forward only (its 270-degree lidar does not see behind): at
+    # rest with a waypoint behind (and its velocity reference pointing there) no predicted
+    # input reverses; with reverse allowed the same controller backs up toward it, into
+    # the space the sensor cannot see (which the side-aware check then refuses).
+    goal = Waypoint(np.array([-1.4, 0.4, 0.0]), np.array([-0.7, 0.2, 0.0]))
+    fwd = BackupController(_jackal()).step([0, 0, 0], goal, np.zeros((0, 2)), position_m=[0, 0, 0])
+    assert fwd.inputs_mps[:, 0].min() >= 0.0
+    rev = BackupController(_jackal(speed_min_mps=-0.5)).step([0, 0, 0], goal, np.zeros((0, 2)), position_m=[0, 0, 0])
+    assert rev.inputs_mps[0, 0] < -0.1
 
 
 _SOLVER = {}

@@ -9,7 +9,12 @@ model:
   velocity_gain: 1.0
   time_constant_s: 0.5            # speed lag (a conservative stand-in for the base's response)
   diff_drive:
-    speed_min_mps: -0.5           # reverse allowed; unseen space behind the 270-degree lidar is avoided anyway
+    # Forward only: behind the base is the 270-degree lidar's blind wedge. With reverse
+    # allowed (-0.5) the solver's minimum for a waypoint behind backs up, the side-aware
+    # unknown-space check refuses every prediction outside the sensor's view and the
+    # controller brakes, step after step (776 fallback steps on the 30 BARN worlds, 293
+    # forward only; docs/results_ground.md, where it then stops instead).
+    speed_min_mps: 0.0
     speed_max_mps: 1.0            # below the Jackal's 2.0 m/s
     yaw_rate_max_radps: 2.0
 footprint:
