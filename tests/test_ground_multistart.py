@@ -1,7 +1,8 @@
 """Multi-start for the diff-drive model (pcmpc.ground_starts through pcmpc.multistart): the
 pursuit starts follow the detour polylines, the turn starts leave the unicycle's rest
-point, a symmetric wall no longer holds the base in front of it, and the multi-start is
-never worse than the single start on seeded ground instances."""
+point, a symmetric wall no longer holds the base in front of it, the multi-start is never
+worse than the single start on seeded ground instances, and the forward-only Jackal
+configuration does not back up toward a waypoint behind."""
 
 import dataclasses
 import math
@@ -9,11 +10,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from _ground_cases import _wall_points, ground_config, make_case
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import pcmpc
-from _ground_cases import _wall_points, ground_config, make_case
 from pcmpc import BackupController, Waypoint, load_config
 from pcmpc.config import MultiStartConfig
 from pcmpc.controller import _ranks_better
@@ -21,6 +22,7 @@ from pcmpc.ground_starts import TURN_BEARING_RAD, VERTEX_RADIUS_M, turn_starts
 from pcmpc.multistart import MultiStart, blocking_clusters, model_starts
 from pcmpc.problem import Problem
 from pcmpc.solver import PenaltySolver
+
 
 def _jackal(enabled: bool = True, speed_min_mps: float | None = None):
     cfg = load_config(Path(pcmpc.__file__).parent / "configs" / "jackal.yaml")

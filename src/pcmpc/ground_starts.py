@@ -1,5 +1,6 @@
-"""The diff-drive model's starts for the multi-start (pcmpc.multistart): (v, s) input sequences
-that follow a detour polyline, and turn-in-place starts toward a goal beside or behind.
+"""The diff-drive model's starts for the multi-start (pcmpc.multistart): (v, w) input
+sequences that follow a detour polyline, and turn-in-place starts toward a goal beside
+or behind.
 
 Why a ground model needs its own: omni's detour start is the polyline as velocity
 vectors, which a unicycle cannot take (it would have to move sideways). And a unicycle
@@ -8,8 +9,10 @@ beside it, the position cost's gradient with respect to the speed is the goal's
 component along the heading (small) and the one with respect to the yaw rate is zero
 (turning on the spot moves no predicted position to first order at v = 0). The warm start
 (the last solution, which stopped) and the brake start both sit there; a start that turns
-first and then drives lies in the other basin. On the BARN Jackal runs this is how a
-diff-drive base stops beside the gap the planner points into (docs/results_ground.md).
+first and then drives lies in the other basin, when turning pays within the horizon (on
+the BARN Jackal runs the base also stops this way with the planner's waypoint behind it,
+where turning ~150 degrees takes most of the 2 s horizon and no start wins:
+docs/results_ground.md).
 
 **Pursuit.** A start is the input sequence of a simple tracker run on the model itself
 (models._unicycle.step_kernel, lags included): at each step the next vertex of the
@@ -20,9 +23,8 @@ w_max), and the speed target is v* = v_max cos(e) for |e| < ``TURN_IN_PLACE_RAD`
 (v* <= remaining / tau_v). Each channel's reference is its target over the channel's gain,
 within the box (not the deadbeat input that would reach it in one step: that saturates
 the box, and the input and input-rate costs of a saturated start put it farther from the
-minimum it should lie next to). Ackermann
-(which cannot turn on the spot) has no starts of its own yet: the controller runs it with
-the single start.
+minimum it should lie next to). Ackermann (which cannot turn on the spot) has no starts
+of its own yet: the controller runs it with the single start.
 
 **Which.** ``ground_detour_starts``: one pursuit per detour path (the same polylines,
 sides and hysteresis as omni's, pcmpc.multistart). ``turn_starts``: when the goal is
@@ -43,14 +45,14 @@ from .config import ModelKind
 from .models import _unicycle as uni
 
 __all__ = [
-    "VERTEX_RADIUS_M",
-    "TURN_TIME_S",
-    "TURN_IN_PLACE_RAD",
-    "TURN_BEARING_RAD",
     "BEHIND_BEARING_RAD",
+    "TURN_BEARING_RAD",
+    "TURN_IN_PLACE_RAD",
+    "TURN_TIME_S",
+    "VERTEX_RADIUS_M",
+    "ground_detour_starts",
     "ground_reach_m",
     "pursuit_inputs",
-    "ground_detour_starts",
     "turn_starts",
 ]
 
@@ -87,8 +89,9 @@ def ground_reach_m(problem) -> float:
 @nb.njit(cache=True, nogil=True)
 def pursuit_inputs(poly, x0, params, vmax, smax, vertex_radius, turn_time, in_place, spin, u):  # pragma: no cover - compiled
     """u (N, 3): the pursuit of poly (K, 2) from the state x0 (5,) (module docstring).
-    vmax (m/s) and smax (rad/s): the box's forward speed and yaw-rate bound; spin: +1 / -1 forces the first turn's direction (the long way) until the
-    heading error is below in_place, 0 the short way."""
+    vmax (m/s) and smax (rad/s): the box's forward speed and yaw-rate bound; spin: +1 / -1
+    forces the first turn's direction (the long way) until the heading error is below
+    in_place, 0 the short way."""
     n = u.shape[0]
     x = x0.copy()
     out = np.empty(5)
