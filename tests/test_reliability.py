@@ -201,6 +201,7 @@ def test_too_many_points_are_refused_clearly():
     ("waypoint", [0.0, 1e300, 0.0], "waypoint.position_m"),
     ("cloud", [[1e200, 0.0]], "cloud"),
     ("position_m", [0.0, 0.0, -1e150], "position_m"),
+    ("yaw_rad", 1e308, "yaw_rad"),
 ])
 def test_huge_finite_inputs_are_refused_by_name(arg, value, name):
     # Finite but absurd magnitudes are units or estimator errors; computing with them would
@@ -212,7 +213,7 @@ def test_huge_finite_inputs_are_refused_by_name(arg, value, name):
         warnings.simplefilter("error")  # no overflow warning on the way to the refusal
         with pytest.raises(ValueError, match=name.replace(".", r"\.")):
             BackupController().step(kwargs.pop("velocity_mps"), kwargs.pop("waypoint"), kwargs.pop("cloud"),
-                                    position_m=kwargs["position_m"], stamp_s=0.0)
+                                    position_m=kwargs["position_m"], yaw_rad=kwargs.get("yaw_rad", 0.0), stamp_s=0.0)
 
 
 # ---- recovery hysteresis (no chattering recovery) ----------------------------------------

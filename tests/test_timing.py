@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from pcmpc import BackupController, ControllerConfig
+from pcmpc.command import MAX_ANGLE_RAD
 from pcmpc.controller import UnstampedWarning
 from pcmpc.model import propagate, simulate
 from pcmpc.timing import FUTURE_TOLERANCE_S, PoseHistory, step_times
@@ -165,14 +166,18 @@ def test_huge_opposite_yaws_interpolate_without_overflow():
 
 def test_controller_with_huge_opposite_yaws_gives_a_finite_in_box_command():
     # The same defect through BackupController.step: the older cloud (stamp_s before
-    # odometry_stamp_s) is placed with the pose history between the two huge yaws.
+    # odometry_stamp_s) is placed with the pose history between two large yaws of opposite
+    # sign (within the accepted |yaw| <= MAX_ANGLE_RAD); beyond it the yaw is refused by name.
     cfg = ControllerConfig()
     ctrl = BackupController(cfg)
     cloud = np.array([[3.0, 0.5], [3.0, -0.5]])
-    ctrl.step([0.0, 0.0, 0.0], [5.0, 0.0, 1.0], cloud, position_m=[0.0, 0.0, 1.0], yaw_rad=1e308,
+    ctrl.step([0.0, 0.0, 0.0], [5.0, 0.0, 1.0], cloud, position_m=[0.0, 0.0, 1.0], yaw_rad=MAX_ANGLE_RAD,
               stamp_s=1.0, odometry_stamp_s=1.0)
-    cmd = ctrl.step([0.0, 0.0, 0.0], [5.0, 0.0, 1.0], cloud, position_m=[0.0, 0.0, 1.0], yaw_rad=-1e308,
+    cmd = ctrl.step([0.0, 0.0, 0.0], [5.0, 0.0, 1.0], cloud, position_m=[0.0, 0.0, 1.0], yaw_rad=-MAX_ANGLE_RAD,
                     stamp_s=1.95, odometry_stamp_s=2.0)
     v = cmd.velocity_local_mps
     assert np.all(np.isfinite(cmd.velocity_mps)) and np.all(np.isfinite(v))
     assert np.all(v >= cfg.limits.lower - 1e-9) and np.all(v <= cfg.limits.upper + 1e-9)
+    with pytest.raises(ValueError, match="yaw_rad"):
+        ctrl.step([0.0, 0.0, 0.0], [5.0, 0.0, 1.0], cloud, position_m=[0.0, 0.0, 1.0], yaw_rad=-1e308,
+                  stamp_s=2.95, odometry_stamp_s=3.0)

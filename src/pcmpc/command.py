@@ -16,7 +16,7 @@ from .perception import TrackedObstacle  # noqa: F401  (a Command's tracks; re-e
 from .solver import SolveResult
 
 __all__ = ["Waypoint", "Command", "CommandStatus", "MAX_SPEED_MPS", "MAX_COORDINATE_M", "MAX_CLOUD_COORDINATE_M",
-           "MAX_YAW_RATE_RADPS"]
+           "MAX_YAW_RATE_RADPS", "MAX_ANGLE_RAD"]
 
 #: largest accepted |velocity| component (estimate, set-point), m/s
 MAX_SPEED_MPS = 1.0e3
@@ -27,6 +27,10 @@ MAX_COORDINATE_M = 1.0e8
 MAX_CLOUD_COORDINATE_M = 1.0e6
 #: largest accepted |yaw rate| (rad/s): 100 turns a second is an estimator or units error
 MAX_YAW_RATE_RADPS = 2.0 * math.pi * 100.0
+#: largest accepted |heading| (rad): an unwrapped yaw grows with every turn, but 10^6 rad
+#: is 160,000 turns, and at 10^16 a double cannot hold a heading to a radian (a fuzzed
+#: 1e308 overflowed the difference of two headings)
+MAX_ANGLE_RAD = 1.0e6
 
 
 

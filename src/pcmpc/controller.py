@@ -33,7 +33,7 @@ from .multistart import MultiStart, with_cost_to_go
 from .perception import FieldOfView, Measurement, Perception, Pose2D, TrackedObstacle
 from .problem import FIRST_CONSTRAINED_STEP, Problem
 from .solver import PenaltySolver, SolveResult, SolveStatus, Solver
-from .command import (MAX_CLOUD_COORDINATE_M, MAX_COORDINATE_M, MAX_SPEED_MPS, MAX_YAW_RATE_RADPS, Command,
+from .command import (MAX_ANGLE_RAD, MAX_CLOUD_COORDINATE_M, MAX_COORDINATE_M, MAX_SPEED_MPS, MAX_YAW_RATE_RADPS, Command,
                       CommandStatus, Waypoint)
 from .decision import YoungPoints as _YoungPoints
 from .decision import clearly_better, excess_sums, reverses
@@ -403,7 +403,7 @@ class BackupController:
         v_world = bounded("velocity_mps", vector("velocity_mps", velocity_mps, 3), MAX_SPEED_MPS, "m/s")
         if isinstance(yaw_rad, str):
             raise ValueError(f"yaw_rad must be a number, got {yaw_rad!r}")
-        yaw = finite_float("yaw_rad", yaw_rad)
+        yaw = float(bounded("yaw_rad", np.array([finite_float("yaw_rad", yaw_rad)]), MAX_ANGLE_RAD, "rad")[0])
         yaw_rate = None
         if yaw_rate_radps is not None:
             if isinstance(yaw_rate_radps, str):
