@@ -20,12 +20,11 @@ surface. "passed the row": the vehicle got within 0.5 m of the first waypoint.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import time
 
 import numpy as np
 
-from _real_world import argmin_seed, base_record, default_jobs, header, pair, run_pool, values, write_json
+from _real_world import argmin_seed, base_record, default_jobs, header, run_pool, values, write_json
 
 SENSORS = {"87° camera": "depth_camera_87", "270°": "ust10_270"}
 VARIANT_NAMES = ("on", "memory off", "on, unknown free", "memory off, unknown free", "memory 8 s, unknown free",

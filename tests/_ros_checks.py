@@ -661,10 +661,16 @@ def nan_burst_hovers_with_throttled_errors(rec, scn):
 
 
 def big_cloud_is_used(rec, scn):
+    # A 10^5-point message takes long to serialize and deliver on a loaded machine: the
+    # first ticks after settle_s were seen still using the previous phase's cloud (the
+    # node plans on the newest cloud it has). What the check is about: once the big cloud
+    # has arrived it is used on every tick (not refused or dropped for its size), for at
+    # least 3 ticks of the phase.
     moving_commands(rec, scn, "big_cloud")
-    d = diags(rec, "big_cloud", scn.settle_s)
-    assert d and all(int(x[2].get("cloud_points", 0)) >= BIG_CLOUD_POINTS for x in d), [x[2].get("cloud_points")
-                                                                                       for x in d]
+    sizes = [int(x[2].get("cloud_points", 0)) for x in diags(rec, "big_cloud", scn.settle_s)]
+    first = next((i for i, n in enumerate(sizes) if n >= BIG_CLOUD_POINTS), None)
+    assert first is not None and len(sizes) - first >= 3, sizes
+    assert all(n >= BIG_CLOUD_POINTS for n in sizes[first:]), sizes
 
 
 def slow_subscriber_does_not_slow_the_node(rec, scn):

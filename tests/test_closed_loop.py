@@ -1,8 +1,6 @@
 """Closed loop: the paper's three scenarios on both plants, collisions, stuck, the
 regression of scenario A against a stored reference run, scenario file errors."""
 
-import dataclasses
-import math
 import os
 from pathlib import Path
 

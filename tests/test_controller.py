@@ -8,7 +8,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
-from pcmpc import BackupController, CommandStatus, ControllerConfig, LaserScan, Waypoint
+from pcmpc import BackupController, CommandStatus, LaserScan, Waypoint
 from pcmpc.solver import SolveResult, SolveStatus
 
 

@@ -18,7 +18,6 @@ from pcmpc.footprint import (
     points_in_polygon,
     polygon_area,
 )
-from pcmpc.problem import Problem
 from pcmpc.sim.instances import make_instances
 from pcmpc.solver import PenaltySolver
 

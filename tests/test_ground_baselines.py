@@ -18,7 +18,6 @@ import yaml
 
 from pcmpc.cli import main
 from pcmpc.cloud import LaserScan
-from pcmpc.config import ControllerConfig
 from pcmpc.controller import BackupController, Waypoint
 from pcmpc.sim.baselines import (
     CollisionMonitorConfig,

@@ -4,7 +4,6 @@ unreliable centroids, remembered points the scan sees again, and the scene's con
 import math
 
 import numpy as np
-import pytest
 
 from pcmpc import LaserScan
 from pcmpc.perception import Perception, PerceptionConfig, Pose2D, Tracker, TrackerConfig

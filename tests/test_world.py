@@ -24,7 +24,6 @@ from pcmpc.sim.worlds import (
     WorldFileWarning,
     load_map_server_yaml,
     load_primitive_yaml,
-    load_sdf_world,
     load_world,
     read_pgm,
     world_from_barn_grid,
