@@ -33,8 +33,8 @@ from .multistart import MultiStart, with_cost_to_go
 from .perception import FieldOfView, Measurement, Perception, Pose2D, TrackedObstacle
 from .problem import FIRST_CONSTRAINED_STEP, Problem
 from .solver import PenaltySolver, SolveResult, SolveStatus, Solver
-from .command import (MAX_ANGLE_RAD, MAX_CLOUD_COORDINATE_M, MAX_COORDINATE_M, MAX_SPEED_MPS, MAX_YAW_RATE_RADPS, Command,
-                      CommandStatus, Waypoint)
+from .command import (MAX_ANGLE_RAD, MAX_CLOUD_COORDINATE_M, MAX_COORDINATE_M, MAX_SPEED_MPS, MAX_YAW_RATE_RADPS,
+                      Command, CommandStatus, Waypoint)
 from .decision import YoungPoints as _YoungPoints
 from .decision import clearly_better, excess_sums, reverses
 from .decision import ranks_better as _ranks_better
