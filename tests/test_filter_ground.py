@@ -12,12 +12,11 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from pcmpc import BackupController, Problem
-from pcmpc.config import ControllerConfig, ModelConfig, WeightsConfig
+from pcmpc.config import ControllerConfig, ModelConfig, WeightsConfig, load_config
 from pcmpc.filter import FilterState, as_twist, cap_speed, model_input_from_twist, twist_from_model_input
 from pcmpc.footprint import distance_to_polygon
 from pcmpc.models import make_model
 from pcmpc.sim.batch.specs import builtin_config_path
-from pcmpc.config import load_config
 
 from _ground_cases import ground_config, make_case
 
@@ -232,6 +231,6 @@ def test_teleop_straight_at_a_post_steers_around_it_with_the_jackal():
 @pytest.mark.parametrize("kind", KINDS)
 def test_teleop_straight_at_a_wall_stops_before_it(kind):
     cfg = _cfg(kind)
-    poses, states, clear = _closed_loop(cfg, _wall(2.5, half_length_m=6.0), [0.8, 0.0, 0.0, 0.0, 0.0, 0.0], 60)
+    _, states, clear = _closed_loop(cfg, _wall(2.5, half_length_m=6.0), [0.8, 0.0, 0.0, 0.0, 0.0, 0.0], 60)
     assert clear >= cfg.safety.distance_m - 0.01, clear
     assert states[0] == "pass" and states[-1] == "stopped", states

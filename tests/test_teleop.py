@@ -98,4 +98,5 @@ def test_cli_bench_worlds_teleop_filters_side_by_side(tmp_path, capsys):
     assert recs["pcmpc_filter"]["outcome"] == "success" and recs["pcmpc_filter"]["collisions"] == 0
     assert recs["collision_monitor_teleop"]["outcome"] == "stuck"
     # progress_m: along start -> goal; the filter got past 4.5 m, the monitor stopped before the pillar.
-    assert recs["pcmpc_filter"]["progress_m"] >= 4.5 > 2.5 > recs["collision_monitor_teleop"]["progress_m"]
+    assert recs["pcmpc_filter"]["progress_m"] >= 4.5
+    assert recs["collision_monitor_teleop"]["progress_m"] < 2.5
