@@ -101,12 +101,6 @@ def walker_velocities(world, times_s: np.ndarray, height_m: float) -> np.ndarray
     return out
 
 
-def walker_speeds(world, times_s: np.ndarray, height_m: float) -> np.ndarray:
-    """(K, M) speed of every moving obstacle at every step time (m/s), nan while absent
-    (see walker_velocities)."""
-    return np.hypot(*np.moveaxis(walker_velocities(world, times_s, height_m), -1, 0))
-
-
 #: a walker's velocity "changed course" between two steps when it moved by more than this
 #: (m/s): far above the recorded tracks' frame-to-frame jitter at 10 Hz sampling of a
 #: piecewise-linear path (0 between waypoints), below any turn or speed change that

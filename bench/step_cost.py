@@ -8,7 +8,8 @@ set-point), perception on (multi-start on, the default, and off: one solve per s
 ``BackupController.step`` is timed from outside (perf_counter around the call, in the
 closed loop of ``sim.runner``); the solve time is the command's ``solve.solve_time_s``;
 step - solve is the perception layer plus building the OCP and checking the answer. Each
-worker first runs a 2 s warm-up (compiled kernels loaded) that is not counted. Walkers:
+worker first runs a 2 s warm-up (``_real_world.warm_up``: compiled kernels loaded) that is not
+counted. Walkers:
 ``walkers.random_walkers`` in a 12 x 12 m square (all within the 10 m range of the
 default 360-beam lidar at the centre), 0.5-1.5 m/s, seed = run index. Steps are also
 reported restricted to those with >= ``--min-tracks`` tracks (tracked clusters, moving or
@@ -76,7 +77,6 @@ def one_run(task) -> dict:
     world = World(moving=random_walkers(rng, n_walkers, AREA, duration_s=30.0, keep_clear=(0.0, 0.0, 1.25)))
     lidar = LidarConfig.preset("default_360", angle_min_rad=-3.137229)
     base = dict(body_radius_m=0.25, stop_at_goal=False, stuck_window_s=0.0, stop_on_collision=False, seed=seed)
-    simulate(world, variant, "kinematic", lidar, start, start, RunConfig(duration_s=2.0, **base))  # warm-up
     timed = _Timed(BackupController(controller_config(variant)))
     log, _ = simulate(world, variant, "kinematic", lidar, start, start, RunConfig(duration_s=30.0, **base),
                       controller=timed)

@@ -43,8 +43,8 @@ def clearly_better(ours: list[float], theirs: list[float], relative: float, abso
 
 
 #: a command component is signed only when |u| >= this (m/s, or rad/s for a ground
-#: model's yaw rate): the deadband of the chatter measure (sim.batch.safety), so that the
-#: hysteresis acts on exactly the reversals the measure counts
+#: model's yaw rate); the chatter measure (sim.batch.safety.CHATTER_DEADBAND_MPS) uses
+#: this constant, so the hysteresis acts on exactly the reversals the measure counts
 REVERSAL_DEADBAND = 0.05
 
 

@@ -35,6 +35,7 @@ from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
+from ...decision import REVERSAL_DEADBAND
 from .executors import run_pending
 from .store import RESULTS_FILE, finished_records
 
@@ -56,8 +57,9 @@ __all__ = [
 #: plants of the campaign (``pcmpc.sim.plants.make_plant`` names)
 SAFETY_PLANTS = ("kinematic", "quadrotor")
 #: a command component counts as signed only when |u| >= this (m/s): hovering near zero
-#: with estimate noise is not chatter; a bounce between box corners is
-CHATTER_DEADBAND_MPS = 0.05
+#: with estimate noise is not chatter; a bounce between box corners is. The controller's
+#: recovery hysteresis acts on reversals beyond the same deadband (one constant for both)
+CHATTER_DEADBAND_MPS = REVERSAL_DEADBAND
 #: record layout version; part of every key
 SAFETY_SCHEMA = 1
 _FOV_PRESETS = ("default_360", "ust10_270", "sick_180", "depth_camera_87")
