@@ -28,6 +28,8 @@ from typing import NamedTuple
 import numba as nb
 import numpy as np
 
+from ._heap import heap_pop, heap_push
+
 __all__ = ["TerminalField", "NO_TERMINAL", "excess_field", "terminal_excess", "INSIDE_SLOWNESS"]
 
 #: eikonal slowness inside the discs of radius d (10: a path through a disc costs ten times
@@ -49,43 +51,6 @@ class TerminalField(NamedTuple):
 
 #: the placeholder of problems without a cost-to-go
 NO_TERMINAL = TerminalField(np.zeros((2, 2)), np.array([0.0, 0.0, 1.0, 0.0, 1.0, 0.0]))
-
-
-@nb.njit(cache=True, nogil=True)
-def _heap_push(keys, vals, size, key, val):  # pragma: no cover - compiled
-    i = size
-    keys[i] = key
-    vals[i] = val
-    while i > 0:
-        p = (i - 1) >> 1
-        if keys[p] <= keys[i]:
-            break
-        keys[p], keys[i] = keys[i], keys[p]
-        vals[p], vals[i] = vals[i], vals[p]
-        i = p
-    return size + 1
-
-
-@nb.njit(cache=True, nogil=True)
-def _heap_pop(keys, vals, size):  # pragma: no cover - compiled
-    val = vals[0]
-    size -= 1
-    keys[0] = keys[size]
-    vals[0] = vals[size]
-    i = 0
-    while True:
-        l = 2 * i + 1
-        if l >= size:
-            break
-        c = l
-        if l + 1 < size and keys[l + 1] < keys[l]:
-            c = l + 1
-        if keys[i] <= keys[c]:
-            break
-        keys[c], keys[i] = keys[i], keys[c]
-        vals[c], vals[i] = vals[i], vals[c]
-        i = c
-    return val, size
 
 
 @nb.njit(cache=True, nogil=True)
@@ -119,7 +84,7 @@ def _march(points, d, gx, gy, x0, y0, h, n, out):  # pragma: no cover - compiled
                 t = math.hypot(x0 + ix * h - gx, y0 + iy * h - gy) * slow[iy, ix]
                 T[iy, ix] = t
                 state[iy, ix] = 1
-                size = _heap_push(keys, vals, size, t, iy * n + ix)
+                size = heap_push(keys, vals, size, t, iy * n + ix)
     else:
         for i in range(n):
             for iy, ix in ((0, i), (n - 1, i), (i, 0), (i, n - 1)):
@@ -127,9 +92,9 @@ def _march(points, d, gx, gy, x0, y0, h, n, out):  # pragma: no cover - compiled
                     t = math.hypot(x0 + ix * h - gx, y0 + iy * h - gy)
                     T[iy, ix] = t
                     state[iy, ix] = 1
-                    size = _heap_push(keys, vals, size, t, iy * n + ix)
+                    size = heap_push(keys, vals, size, t, iy * n + ix)
     while size > 0:
-        v, size = _heap_pop(keys, vals, size)
+        _, v, size = heap_pop(keys, vals, size)
         iy = v // n
         ix = v - iy * n
         if state[iy, ix] == 2:
@@ -151,7 +116,7 @@ def _march(points, d, gx, gy, x0, y0, h, n, out):  # pragma: no cover - compiled
                 T[ny_, nx_] = t
                 state[ny_, nx_] = 1
                 if size < cap:
-                    size = _heap_push(keys, vals, size, t, ny_ * n + nx_)
+                    size = heap_push(keys, vals, size, t, ny_ * n + nx_)
     for iy in range(n):
         for ix in range(n):
             e = math.hypot(x0 + ix * h - gx, y0 + iy * h - gy)

@@ -57,6 +57,7 @@ from typing import Any
 import numba
 import numpy as np
 
+from .._heap import heap_pop, heap_push
 from ..cloud import LaserScan
 from ..controller import Waypoint
 from .lidar import Lidar
@@ -116,46 +117,8 @@ class ScanRecorder:
 
 
 # ---------------------------------------------------------------------------------------
-# Compiled Dijkstra over a grid (binary heap with lazy deletion)
+# Compiled Dijkstra over a grid (pcmpc._heap, lazy deletion)
 # ---------------------------------------------------------------------------------------
-
-
-@numba.njit(cache=True)
-def _heap_push(keys, vals, size, k, v):
-    i = size
-    keys[i] = k
-    vals[i] = v
-    while i > 0:
-        parent = (i - 1) // 2
-        if keys[parent] <= keys[i]:
-            break
-        keys[parent], keys[i] = keys[i], keys[parent]
-        vals[parent], vals[i] = vals[i], vals[parent]
-        i = parent
-    return size + 1
-
-
-@numba.njit(cache=True)
-def _heap_pop(keys, vals, size):
-    k = keys[0]
-    v = vals[0]
-    size -= 1
-    keys[0] = keys[size]
-    vals[0] = vals[size]
-    i = 0
-    while True:
-        left = 2 * i + 1
-        if left >= size:
-            break
-        child = left
-        if left + 1 < size and keys[left + 1] < keys[left]:
-            child = left + 1
-        if keys[i] <= keys[child]:
-            break
-        keys[child], keys[i] = keys[i], keys[child]
-        vals[child], vals[i] = vals[i], vals[child]
-        i = child
-    return k, v, size
 
 
 @numba.njit(cache=True)
@@ -172,11 +135,11 @@ def _dijkstra(blocked, step_weight, src_idx, src_cost, out):  # pragma: no cover
         s = src_idx[j]
         if src_cost[j] < out[s]:
             out[s] = src_cost[j]
-            size = _heap_push(keys, vals, size, src_cost[j], s)
+            size = heap_push(keys, vals, size, src_cost[j], s)
     dr = (-1, -1, -1, 0, 0, 1, 1, 1)
     dc = (-1, 0, 1, -1, 1, -1, 0, 1)
     while size > 0:
-        k, v, size = _heap_pop(keys, vals, size)
+        k, v, size = heap_pop(keys, vals, size)
         if k > out[v]:
             continue
         r = v // w
@@ -200,7 +163,7 @@ def _dijkstra(blocked, step_weight, src_idx, src_cost, out):  # pragma: no cover
                 out[ni] = nk
                 if size >= cap:
                     continue  # cannot happen (each cell improves at most 8 times), kept safe
-                size = _heap_push(keys, vals, size, nk, ni)
+                size = heap_push(keys, vals, size, nk, ni)
 
 
 def cost_to_go(
