@@ -165,6 +165,8 @@ class BackupController:
         self._solver = solver
         self._warned_unstamped = False
         self._extras: dict = {}
+        # _violations of this step's solutions, by id of the inputs (emptied every step)
+        self._violation_memo: dict = {}
         self._filter_cfg: tuple | None = None  # (config, its filter-mode config), see _filter_config
         pc = self.config.perception
         self._perception = (
@@ -263,6 +265,7 @@ class BackupController:
           only the forward component of the velocity is used.
         Raises ValueError for malformed input (names the argument); never for a bad solve.
         """
+        self._violation_memo = {}
         wp = Waypoint.coerce(waypoint)
         bounded("waypoint.position_m", wp.position_m, MAX_COORDINATE_M, "m")
         bounded("waypoint.velocity_mps", wp.velocity_mps, MAX_SPEED_MPS, "m/s")
@@ -331,6 +334,7 @@ class BackupController:
         model = self.config.model
         u_c = model_input_from_twist(model, twist)
         cfg = self._filter_config()
+        self._violation_memo = {}
         obs = self._observe(velocity_mps, cloud, position_m, yaw_rad, time_budget_s, stamp_s, odometry_stamp_s,
                             now_s, field_of_view, sensor_pose, yaw_rate_radps)
         R = _rot(obs.yaw_rad)
@@ -537,6 +541,15 @@ class BackupController:
         footprint circle). With ``young``, the cloud's points of young moving tracks rank
         with the predictions (see _YoungPoints; a circle footprint about the origin only:
         with several covering circles every point stays static)."""
+        key = (problem, observed, young)
+        memo = self._violation_memo.get(id(u))
+        if memo is not None and all(a is b for a, b in zip(memo[0], key)) and np.array_equal(memo[1], u):
+            return memo[2]  # the multi-start ranked this solution already (same step, same problem)
+        out = self._violations_of(problem, u, observed, young, tr)
+        self._violation_memo[id(u)] = (key, u, out)  # holds u: its id is not reused this step
+        return out
+
+    def _violations_of(self, problem: Problem, u: np.ndarray, observed, young, tr) -> tuple:
         if tr is None:
             tr = problem.trajectory(u)
         P = tr.positions_m

@@ -139,9 +139,23 @@ def _movers(n1: int, positions, distances, f64) -> tuple[np.ndarray, np.ndarray]
 
 
 @functools.lru_cache(maxsize=32)
-def _model(config) -> MotionModel:
-    """The MotionModel of a ModelConfig (cached: a control step builds one Problem)."""
+def _make_model(config) -> MotionModel:
     return make_model(config)
+
+
+_last_model: list = [(None, None)]  # [(ModelConfig, MotionModel)] of the last lookup
+
+
+def _model(config) -> MotionModel:
+    """The MotionModel of a ModelConfig (cached: a control step builds one Problem and asks
+    for its model several times; the identity check spares hashing the frozen config). The
+    pair is replaced as one tuple, so threads sharing the module never see a mixed pair."""
+    last = _last_model[0]
+    if last[0] is config:
+        return last[1]
+    model = _make_model(config)
+    _last_model[0] = (config, model)
+    return model
 
 
 def _sorted_copies(points: np.ndarray, offsets: np.ndarray, limit: np.ndarray):

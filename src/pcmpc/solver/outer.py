@@ -300,7 +300,7 @@ class PenaltySolver:
                 self._ground_box = (model, np.tile(lo, N), np.tile(hi, N))
             return problem.kernel_data(self._ground_box[1], self._ground_box[2])
         limits = problem.config.limits
-        if self._box[0] != limits:
+        if self._box[0] is not limits and self._box[0] != limits:
             # Per flat entry (no modulo in the kernel); cached: the limits rarely change.
             N = self._n // 3
             self._box = (limits, np.tile(limits.lower, N), np.tile(limits.upper, N))
