@@ -280,3 +280,81 @@ def test_recovery_hysteresis_is_validated():
         SafetyConfig(recovery_hysteresis_relative=1.0)
     with pytest.raises(ValueError, match="recovery_hysteresis_m"):
         SafetyConfig(recovery_hysteresis_m=-0.1)
+
+
+# ---- recovery reversal dwell (issue 15: no chattering recovery) ------------------------
+
+
+@settings(max_examples=200, deadline=None)
+@given(hnp.arrays(np.float64, st.tuples(st.integers(1, 80), st.just(3)),
+                  elements=st.floats(-1.0, 1.0, allow_nan=False, allow_subnormal=False)))
+def test_reversal_dwell_bounds_the_chatter_measure(commands):
+    """Whatever RECOVERY would send, the commands after the dwell (held axes sent as 0)
+    change sign on any axis at most twice in any 1-s window, counted by the campaign's
+    own chatter measure (sim.batch.safety.recovery_chatter, written independently of the
+    dwell); and an axis is held only when its reversal comes fewer than `steps` steps
+    after that axis last reversed."""
+    from pcmpc.decision import REVERSAL_DEADBAND, ReversalDwell
+    from pcmpc.sim.batch.safety import recovery_chatter
+
+    T_s, steps = 0.1, math.ceil(0.6 / 0.1 - 1e-9)
+    dwell = ReversalDwell(steps)
+    sent = []
+    last_sign = np.zeros(3)
+    last_rev = np.full(3, -10 ** 6)
+    for k, u in enumerate(commands):
+        held = dwell.held(u)
+        sign = np.where(np.abs(u) >= REVERSAL_DEADBAND, np.sign(u), 0.0)
+        reversal = sign * last_sign < 0
+        np.testing.assert_array_equal(held, reversal & (k - last_rev < steps))
+        out = np.where(held, 0.0, u)
+        dwell.record(out)
+        sent.append(out)
+        s_out = np.where(np.abs(out) >= REVERSAL_DEADBAND, np.sign(out), 0.0)
+        last_rev = np.where(s_out * last_sign < 0, k, last_rev)
+        last_sign = np.where(s_out != 0, s_out, last_sign)
+    measure = recovery_chatter(np.array(sent), ["recovery"] * len(sent), T_s)
+    assert measure["chatter_max_per_1s"] <= 2
+
+
+def test_recovery_reverses_once_then_holds_the_second_reversal(monkeypatch):
+    """The mirrored plan made better at every step (the person moved 0.3 m toward the
+    side being flown; the recovery hysteresis off, so that only the dwell acts): the first
+    reversal is sent, the next one, a step later, is held (x sent as 0 with the reason
+    saying so), and with the dwell off it is sent."""
+    def run(dwell_s):
+        cfg = ControllerConfig(solver=SolverConfig(time_budget_s=1.0), multistart={"enabled": False},
+                               safety=SafetyConfig(recovery_reversal_dwell_s=dwell_s, recovery_hysteresis_relative=0.0,
+                                                   recovery_hysteresis_m=0.0))
+        ctrl = BackupController(cfg)
+        ang = np.linspace(0, 2 * np.pi, 40, endpoint=False)
+        person = np.column_stack([0.15 * np.cos(ang), 0.6 + 0.15 * np.sin(ang)])
+        cmds = [ctrl.step([0, 0, 0], [0, 0, 0], person)]
+        real = ctrl._solver.solve
+        pos = np.zeros(3)
+        for _ in range(2):
+            last = cmds[-1]
+            mirrored = np.vstack([last.inputs_mps[1:], last.inputs_mps[-1:]]) * np.array([-1.0, 1.0, 1.0])
+            side = np.sign(last.inputs_mps[0, 0])
+
+            def answer(problem, warm_start=None, time_budget_s=None, mirrored=mirrored):
+                res = real(problem, warm_start=warm_start, time_budget_s=time_budget_s)
+                return dataclasses.replace(res, inputs_mps=mirrored.copy(), status=SolveStatus.INFEASIBLE)
+
+            monkeypatch.setattr(ctrl._solver, "solve", answer)
+            pos = pos + last.predicted_positions_m[1]
+            person = person + np.array([side * 0.3, 0.0]) - last.predicted_positions_m[1, :2]
+            cmds.append(ctrl.step(last.predicted_velocities_mps[1], [0, 0, 0] - pos, person))
+        return cmds
+
+    first, second, third = run(0.6)
+    assert all(c.status is CommandStatus.RECOVERY for c in (first, second, third))
+    assert np.sign(second.inputs_mps[0, 0]) == -np.sign(first.inputs_mps[0, 0])  # the first reversal is sent
+    assert third.inputs_mps[0, 0] == 0.0 and "held" in third.fallback_reason
+    free = run(0.0)[2]
+    assert np.sign(free.inputs_mps[0, 0]) == -np.sign(second.inputs_mps[0, 0])
+
+
+def test_reversal_dwell_is_validated():
+    with pytest.raises(ValueError, match="recovery_reversal_dwell_s"):
+        SafetyConfig(recovery_reversal_dwell_s=-0.1)

@@ -358,6 +358,10 @@ class SafetyConfig:
     #: differ (docs/design.md, "Fallback policy": no chattering recovery)
     recovery_hysteresis_relative: float = 0.25
     recovery_hysteresis_m: float = 0.01
+    #: in RECOVERY a command axis reverses its sign at most once per this many seconds
+    #: (s, rounded up to control steps; 0: no limit): a reversal due earlier is sent as 0 on
+    #: that axis, or the brake when that is no better (docs/design.md, "Fallback policy")
+    recovery_reversal_dwell_s: float = 0.6
 
     def __post_init__(self) -> None:
         o = "safety"
@@ -369,6 +373,8 @@ class SafetyConfig:
         object.__setattr__(self, "recovery_hysteresis_relative", rel)
         object.__setattr__(self, "recovery_hysteresis_m",
                            _positive(o, "recovery_hysteresis_m", self.recovery_hysteresis_m, allow_zero=True))
+        object.__setattr__(self, "recovery_reversal_dwell_s",
+                           _positive(o, "recovery_reversal_dwell_s", self.recovery_reversal_dwell_s, allow_zero=True))
 
 
 @dataclass(frozen=True)

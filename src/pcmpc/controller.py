@@ -36,7 +36,7 @@ from .solver import PenaltySolver, SolveResult, SolveStatus, Solver
 from .command import (MAX_ANGLE_RAD, MAX_CLOUD_COORDINATE_M, MAX_COORDINATE_M, MAX_SPEED_MPS, MAX_YAW_RATE_RADPS,
                       Command, CommandStatus, Waypoint)
 from .decision import YoungPoints as _YoungPoints
-from .decision import clearly_better, excess_sums, reverses
+from .decision import ReversalDwell, clearly_better, excess_sums, reverses
 from .decision import ranks_better as _ranks_better
 from .timing import PoseHistory, StepTimes, rotation2, step_times
 
@@ -209,6 +209,9 @@ class BackupController:
         self._poses = PoseHistory()
         self._times: StepTimes | None = None
         self._last_status: CommandStatus | None = None  # of the last command (the recovery hysteresis)
+        dwell = self.config.safety.recovery_reversal_dwell_s
+        self._dwell = (ReversalDwell(math.ceil(dwell / self.config.model.sample_time_s - 1e-9)) if dwell > 0.0
+                       else None)
         if getattr(self, "_multistart", None) is not None:
             self._multistart.reset()
         if perception and self._perception is not None:
@@ -625,14 +628,15 @@ class BackupController:
                                          "", worst_kept)
                 reason = (f"kept the last recovery plan (violates by {worst_kept:.3f} m; the new solution by "
                           f"{worst:.3f} m is not clearly better; {result.status.value})")
-                return self._command(problem, result, u_kept, CommandStatus.RECOVERY, R, cloud_size, reason,
-                                     worst_kept)
+                return self._recovery(problem, result, u_kept, R, cloud_size, reason, worst_kept, observed, young,
+                                      theirs, brake, vb)
             if _ranks_better(ours, theirs):
                 what = ("unseen space", "the safety distance", "a moving obstacle's predicted zone")
                 k = next(i for i in range(3) if abs(ours[i] - theirs[i]) > 1e-9)
                 reason = (f"inside {what[k]}: best solution violates by {viol[k].max():.3f} m, "
                           f"braking by {vb[k].max():.3f} m ({result.status.value})")
-                return self._command(problem, result, u, CommandStatus.RECOVERY, R, cloud_size, reason, worst)
+                return self._recovery(problem, result, u, R, cloud_size, reason, worst, observed, young, theirs,
+                                      brake, vb)
             reason = f"solution unsafe by {worst:.3f} m ({result.status.value}); braking is no worse"
         else:
             reason = f"solver returned non-finite values ({result.status.value})"
@@ -641,6 +645,40 @@ class BackupController:
             vb = self._violations(problem, brake, observed, young)
         return self._command(problem, result, brake, CommandStatus.FALLBACK, R, cloud_size, reason,
                              float(max(v.max(initial=0.0) for v in vb)))
+
+    def _recovery(self, problem: Problem, result: SolveResult, u: np.ndarray, R: np.ndarray, cloud_size: int,
+                  reason: str, worst: float, observed, young, theirs: list[float], brake: np.ndarray,
+                  vb: tuple) -> Command:
+        """Send u as RECOVERY, unless the reversal dwell (decision.ReversalDwell) holds an
+        axis: then u with that axis of its first input at 0, if that still ranks better
+        than braking (violation sums ``theirs``), else the brake."""
+        held = None if self._dwell is None else self._dwell.held(self._dwell_frame(u[0], R))
+        if held is None or not held.any():
+            return self._command(problem, result, u, CommandStatus.RECOVERY, R, cloud_size, reason, worst)
+        u_h = u.copy()
+        if self._model.inputs_are_vectors:
+            w = R @ u_h[0]
+            w[held] = 0.0
+            u_h[0] = R.T @ w
+        else:
+            u_h[0, held] = 0.0
+        lo, hi = problem.input_box()
+        np.clip(u_h[0], lo, hi, out=u_h[0])
+        v_h = self._violations(problem, u_h, observed, young)
+        tol = self.config.solver.constraint_tolerance_m
+        axes = ", ".join("xyz"[i] for i in np.flatnonzero(held))
+        if _ranks_better(excess_sums(v_h, tol), theirs):
+            return self._command(problem, result, u_h, CommandStatus.RECOVERY, R, cloud_size,
+                                 f"{reason}; a reversal on {axes} held (recovery_reversal_dwell_s)",
+                                 float(max(v.max(initial=0.0) for v in v_h)))
+        return self._command(problem, result, brake, CommandStatus.FALLBACK, R, cloud_size,
+                             f"{reason}; a reversal on {axes} held, and holding is no better than braking",
+                             float(max(v.max(initial=0.0) for v in vb)))
+
+    def _dwell_frame(self, u0: np.ndarray, R: np.ndarray) -> np.ndarray:
+        """A first input in the frame reversals are counted in: world-aligned for vector
+        inputs (as the commands are logged and applied), the ground models' own (v, w)."""
+        return R @ u0 if self._model.inputs_are_vectors else np.asarray(u0, dtype=float)
 
     def _kept_plan(self, problem: Problem, u: np.ndarray, continuation: np.ndarray | None, ours: list[float],
                    observed, young: "_YoungPoints | None") -> tuple[np.ndarray, list[float], tuple] | None:
@@ -667,6 +705,8 @@ class BackupController:
 
     def _command(self, problem, result, u, status, R, cloud_size, reason, violation, tr=None) -> Command:
         self._last_status = status
+        if self._dwell is not None:
+            self._dwell.record(self._dwell_frame(u[0], R))
         if tr is None:
             tr = problem.trajectory(u)
         model = self._model

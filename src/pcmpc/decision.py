@@ -8,7 +8,7 @@ import numpy as np
 
 from .problem import FIRST_CONSTRAINED_STEP, step_min_r2_kernel
 
-__all__ = ["excess_sums", "ranks_better", "clearly_better", "reverses", "YoungPoints"]
+__all__ = ["excess_sums", "ranks_better", "clearly_better", "reverses", "ReversalDwell", "YoungPoints"]
 
 
 def excess_sums(violations, tol: float) -> list[float]:
@@ -53,6 +53,40 @@ def reverses(u_new: np.ndarray, u_old: np.ndarray, deadband: float = REVERSAL_DE
     ``deadband`` away from 0)."""
     a, b = np.asarray(u_new, dtype=float), np.asarray(u_old, dtype=float)
     return bool(np.any(((a >= deadband) & (b <= -deadband)) | ((a <= -deadband) & (b >= deadband))))
+
+
+class ReversalDwell:
+    """At most one sign reversal of each command axis per ``steps`` control steps while in
+    RECOVERY (safety.recovery_reversal_dwell_s; docs/design.md, "Fallback policy").
+
+    The sent commands are recorded (``record``, every status): per axis the last sign
+    (|u| >= deadband) and the steps since it last reversed. ``held`` names the axes on
+    which a RECOVERY command would reverse again too soon; the controller sends 0 there
+    (no sign: the axis coasts down on the model's lag) instead of the reversal. Reversals
+    at least ``steps`` apart put at most ceil(1 s / (steps T_s)) of them in any 1-s
+    window: 2 with the default 0.6 s at 10 Hz (the chatter target)."""
+
+    def __init__(self, steps: int, deadband: float = REVERSAL_DEADBAND):
+        self.steps = int(steps)
+        self.deadband = float(deadband)
+        self.reset()
+
+    def reset(self) -> None:
+        self._sign = np.zeros(3)
+        self._since = np.full(3, np.iinfo(np.int64).max // 2, dtype=np.int64)
+
+    def held(self, u0: np.ndarray) -> np.ndarray:
+        """(3,) bool: axes on which u0 reverses the last sign fewer than ``steps`` steps
+        after that axis last reversed."""
+        sign = np.where(np.abs(u0) >= self.deadband, np.sign(u0), 0.0)
+        return (sign * self._sign < 0.0) & (self._since + 1 < self.steps)
+
+    def record(self, u0: np.ndarray) -> None:
+        """The command sent this step (its first input, in the frame ``held`` is asked in)."""
+        sign = np.where(np.abs(u0) >= self.deadband, np.sign(u0), 0.0)
+        self._since += 1
+        self._since[(sign * self._sign) < 0.0] = 0
+        self._sign = np.where(sign != 0.0, sign, self._sign)
 
 
 class YoungPoints:
