@@ -308,7 +308,7 @@ def test_reversal_dwell_bounds_the_chatter_measure(commands):
         reversal = sign * last_sign < 0
         np.testing.assert_array_equal(held, reversal & (k - last_rev < steps))
         out = np.where(held, 0.0, u)
-        dwell.record(out)
+        dwell.record(out, True)
         sent.append(out)
         s_out = np.where(np.abs(out) >= REVERSAL_DEADBAND, np.sign(out), 0.0)
         last_rev = np.where(s_out * last_sign < 0, k, last_rev)

@@ -706,7 +706,7 @@ class BackupController:
     def _command(self, problem, result, u, status, R, cloud_size, reason, violation, tr=None) -> Command:
         self._last_status = status
         if self._dwell is not None:
-            self._dwell.record(self._dwell_frame(u[0], R))
+            self._dwell.record(self._dwell_frame(u[0], R), status is CommandStatus.RECOVERY)
         if tr is None:
             tr = problem.trajectory(u)
         model = self._model

@@ -59,8 +59,8 @@ class ReversalDwell:
     """At most one sign reversal of each command axis per ``steps`` control steps while in
     RECOVERY (safety.recovery_reversal_dwell_s; docs/design.md, "Fallback policy").
 
-    The sent commands are recorded (``record``, every status): per axis the last sign
-    (|u| >= deadband) and the steps since it last reversed. ``held`` names the axes on
+    The sent commands of a RECOVERY stretch are recorded (``record``): per axis the last
+    sign (|u| >= deadband) and the steps since it last reversed. ``held`` names the axes on
     which a RECOVERY command would reverse again too soon; the controller sends 0 there
     (no sign: the axis coasts down on the model's lag) instead of the reversal. Reversals
     at least ``steps`` apart put at most ceil(1 s / (steps T_s)) of them in any 1-s
@@ -81,8 +81,15 @@ class ReversalDwell:
         sign = np.where(np.abs(u0) >= self.deadband, np.sign(u0), 0.0)
         return (sign * self._sign < 0.0) & (self._since + 1 < self.steps)
 
-    def record(self, u0: np.ndarray) -> None:
-        """The command sent this step (its first input, in the frame ``held`` is asked in)."""
+    def record(self, u0: np.ndarray, recovery: bool) -> None:
+        """The command sent this step (its first input, in the frame ``held`` is asked in)
+        and whether it was a RECOVERY command. Any other command ends the stretch: the
+        next RECOVERY starts with no sign (an optimal command's reversal, smooth by its
+        rate cost, must not lock the first escape; the chatter measure also counts
+        within unbroken RECOVERY stretches)."""
+        if not recovery:
+            self.reset()
+            return
         sign = np.where(np.abs(u0) >= self.deadband, np.sign(u0), 0.0)
         self._since += 1
         self._since[(sign * self._sign) < 0.0] = 0
