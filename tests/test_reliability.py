@@ -285,24 +285,33 @@ def test_recovery_hysteresis_is_validated():
 # ---- recovery reversal dwell (issue 15: no chattering recovery) ------------------------
 
 
-@settings(max_examples=200, deadline=None)
+@settings(max_examples=300, deadline=None)
 @given(hnp.arrays(np.float64, st.tuples(st.integers(1, 80), st.just(3)),
-                  elements=st.floats(-1.0, 1.0, allow_nan=False, allow_subnormal=False)))
-def test_reversal_dwell_bounds_the_chatter_measure(commands):
-    """Whatever RECOVERY would send, the commands after the dwell (held axes sent as 0)
-    change sign on any axis at most twice in any 1-s window, counted by the campaign's
-    own chatter measure (sim.batch.safety.recovery_chatter, written independently of the
-    dwell); and an axis is held only when its reversal comes fewer than `steps` steps
-    after that axis last reversed."""
+                  elements=st.floats(-1.0, 1.0, allow_nan=False, allow_subnormal=False)),
+       st.lists(st.booleans(), min_size=80, max_size=80))
+def test_reversal_dwell_bounds_the_chatter_measure(commands, recovery):
+    """Whatever RECOVERY would send, with other commands (not held) between RECOVERY
+    stretches, the commands after the dwell (held axes sent as 0) change sign on any axis
+    at most twice in any 1-s window, counted by the campaign's own chatter measure
+    (sim.batch.safety.recovery_chatter, written independently of the dwell); and an axis
+    is held only when, within a RECOVERY stretch, it would reverse fewer than `steps`
+    steps after the last reversal of that axis in any stretch."""
     from pcmpc.decision import REVERSAL_DEADBAND, ReversalDwell
     from pcmpc.sim.batch.safety import recovery_chatter
 
     T_s, steps = 0.1, math.ceil(0.6 / 0.1 - 1e-9)
     dwell = ReversalDwell(steps)
-    sent = []
-    last_sign = np.zeros(3)
+    sent, status = [], []
+    last_sign = np.zeros(3)  # within the current RECOVERY stretch
     last_rev = np.full(3, -10 ** 6)
     for k, u in enumerate(commands):
+        rec = recovery[k]
+        if not rec:
+            dwell.record(u, False)
+            last_sign = np.zeros(3)
+            sent.append(u)
+            status.append("optimal")
+            continue
         held = dwell.held(u)
         sign = np.where(np.abs(u) >= REVERSAL_DEADBAND, np.sign(u), 0.0)
         reversal = sign * last_sign < 0
@@ -310,10 +319,11 @@ def test_reversal_dwell_bounds_the_chatter_measure(commands):
         out = np.where(held, 0.0, u)
         dwell.record(out, True)
         sent.append(out)
+        status.append("recovery")
         s_out = np.where(np.abs(out) >= REVERSAL_DEADBAND, np.sign(out), 0.0)
         last_rev = np.where(s_out * last_sign < 0, k, last_rev)
         last_sign = np.where(s_out != 0, s_out, last_sign)
-    measure = recovery_chatter(np.array(sent), ["recovery"] * len(sent), T_s)
+    measure = recovery_chatter(np.array(sent), status, T_s)
     assert measure["chatter_max_per_1s"] <= 2
 
 

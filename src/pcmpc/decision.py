@@ -85,13 +85,15 @@ class ReversalDwell:
         """The command sent this step (its first input, in the frame ``held`` is asked in)
         and whether it was a RECOVERY command. Any other command ends the stretch: the
         next RECOVERY starts with no sign (an optimal command's reversal, smooth by its
-        rate cost, must not lock the first escape; the chatter measure also counts
-        within unbroken RECOVERY stretches)."""
+        rate cost, must not lock the first escape; the chatter measure, too, counts sign
+        changes within unbroken RECOVERY stretches), but the steps since the last
+        reversal keep counting across stretches (the measure's 1-s window spans short
+        stretches with optimal steps between them)."""
+        self._since += 1
         if not recovery:
-            self.reset()
+            self._sign = np.zeros(3)
             return
         sign = np.where(np.abs(u0) >= self.deadband, np.sign(u0), 0.0)
-        self._since += 1
         self._since[(sign * self._sign) < 0.0] = 0
         self._sign = np.where(sign != 0.0, sign, self._sign)
 
