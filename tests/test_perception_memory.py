@@ -38,14 +38,38 @@ def test_points_seen_from_a_queried_from_b_match_the_analytic_transform():
 
 
 def test_expiry_after_memory_s():
+    # The body moves at 0.5 m/s (above still_speed_mps): points age with time. The points
+    # are given in the body frame of each pose, so the stored ones sit at odometry x = 1
+    # (first) and x = 3 (second, seen from x = 1).
     mem = PointMemory(MemoryConfig(memory_s=3.0, point_spacing_m=0.0))
     mem.add([[1.0, 0.0]], Pose2D(), 0.0)
-    mem.add([[2.0, 0.0]], Pose2D(), 2.0)
+    mem.add([[2.0, 0.0]], Pose2D(1.0, 0.0, 0.0), 2.0)
     assert len(mem) == 2
-    assert mem.points(Pose2D(), stamp_s=3.5).shape == (1, 2)  # query-time expiry
-    up = mem.add(np.zeros((0, 2)), Pose2D(), 3.0 + 1e-9)
+    assert mem.points(Pose2D(1.0, 0.0, 0.0), stamp_s=3.5).shape == (1, 2)  # query-time expiry
+    up = mem.add(np.zeros((0, 2)), Pose2D(1.5, 0.0, 0.0), 3.0 + 1e-9)
     assert up.expired == 1 and len(mem) == 1
-    np.testing.assert_allclose(mem.points(Pose2D()), [[2.0, 0.0]])
+    np.testing.assert_allclose(mem.points(Pose2D(1.5, 0.0, 0.0)), [[1.5, 0.0]])
+
+
+def test_points_do_not_age_at_rest():
+    # The same stamps with the body at rest (odometry noise below still_speed_mps): nothing
+    # expires, however long it waits; once it moves, the time in motion counts from there;
+    # with the still thresholds at 0 (points always age), the first point expires at 3 s.
+    cfg = MemoryConfig(memory_s=3.0, point_spacing_m=0.0)
+    mem = PointMemory(cfg)
+    mem.add([[1.0, 0.0]], Pose2D(), 0.0)
+    for k in range(1, 101):  # 10 s at rest, 1 mm of jitter per 0.1 s (0.01 m/s < 0.05 m/s)
+        mem.add(np.zeros((0, 2)), Pose2D(0.001 * (k % 2), 0.0, 0.0), 0.1 * k)
+    assert len(mem) == 1
+    for k in range(1, 32):  # then 3.1 s at 0.5 m/s: it expires once 3 s in motion have passed
+        up = mem.add(np.zeros((0, 2)), Pose2D(0.05 * k, 0.0, 0.0), 10.0 + 0.1 * k)
+        if k < 30:  # (k = 30: 3 s to rounding, either way)
+            assert len(mem) == 1, k
+    assert len(mem) == 0
+    always = PointMemory(MemoryConfig(memory_s=3.0, point_spacing_m=0.0, still_speed_mps=0.0,
+                                      still_yaw_rate_radps=0.0))
+    always.add([[1.0, 0.0]], Pose2D(), 0.0)
+    assert always.add(np.zeros((0, 2)), Pose2D(), 3.0 + 1e-9).expired == 1
 
 
 def test_size_is_bounded_and_every_observation_is_covered():

@@ -133,12 +133,18 @@ class MemoryConfig:
       one). max_range_m: points farther than this from the vehicle when observed are not
       remembered (m). region_interval_s: observed regions are kept at most this often
       (the newest is always kept), which bounds the union's cost.
+    still_speed_mps, still_yaw_rate_radps: below both (between two measurements) the body is
+      at rest and remembered points do not age: memory_s counts time in motion
+      (perception.memory; odometry does not drift at rest). 0 and 0: points age always.
+      Observed regions age with time either way (unknown space stays avoided).
     """
 
     memory_s: float = 3.0
     point_spacing_m: float = 0.01
     max_range_m: float = 10.0
     region_interval_s: float = 0.5
+    still_speed_mps: float = 0.05
+    still_yaw_rate_radps: float = 0.05
 
     def __post_init__(self) -> None:
         o = "memory"
@@ -148,6 +154,8 @@ class MemoryConfig:
         object.__setattr__(self, "max_range_m", positive_float(f"{o}.max_range_m", self.max_range_m))
         object.__setattr__(self, "region_interval_s",
                            positive_float(f"{o}.region_interval_s", self.region_interval_s, allow_zero=True))
+        for name in ("still_speed_mps", "still_yaw_rate_radps"):
+            object.__setattr__(self, name, positive_float(f"{o}.{name}", getattr(self, name), allow_zero=True))
 
 
 @dataclass(frozen=True)

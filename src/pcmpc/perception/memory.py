@@ -13,6 +13,14 @@ of a stored point whose stamp is at least its own, up to the odometry's drift be
 the two stamps. The OCP thus keeps d from the memory's points => d - point_spacing_m from
 every remembered observation (the same argument as CloudConfig.reduction_spacing_m).
 
+Aging at rest. A point ages only while the body moves (faster than
+``still_speed_mps`` or ``still_yaw_rate_radps`` between two measurements): memory_s counts
+time in motion. At rest odometry does not drift and static obstacles stay where they were;
+a vehicle that waited in front of an obstacle outside a narrow field of view for longer
+than memory_s forgot it and then slid into it along the edge of the view (a collision with
+the 87° camera, docs/results_real_world.md section 10). Moving obstacles are tracked, not
+remembered, so nothing that walks away is kept by this.
+
 Source tags. Each stored point keeps the id of the track whose cluster it came from (-1
 when none). A walker is not yet known to move for its first few scans (the tracker needs
 hits to estimate a velocity), so its first points are remembered like a wall's; once its
@@ -82,8 +90,11 @@ class PointMemory:
         """Forget every point."""
         self._points_odom = np.zeros((0, 2))
         self._stamps = np.zeros(0)
+        self._ages = np.zeros(0)  # the motion clock when each point was last observed (s)
         self._tags = np.zeros(0, dtype=np.int64)
         self._last_stamp = -math.inf
+        self._clock = 0.0  # seconds in motion since the reset (module docstring)
+        self._last_pose: Pose2D | None = None
 
     def __len__(self) -> int:
         return int(self._stamps.size)
@@ -106,7 +117,12 @@ class PointMemory:
     def recent(self, now_s: float) -> np.ndarray:
         """Stored points at most memory_s old at ``now_s``, (M', 2), odometry frame (hot
         path: no validation; a new array, the store itself is not changed)."""
-        return self._points_odom[self._stamps >= now_s - self.config.memory_s]
+        return self._points_odom[self._ages >= self._clock_at(now_s) - self.config.memory_s]
+
+    def _clock_at(self, now_s: float) -> float:
+        """The motion clock at now_s: the time since the last measurement counts as motion
+        (the pose then is not known here)."""
+        return self._clock + max(0.0, now_s - self._last_stamp) if math.isfinite(self._last_stamp) else self._clock
 
     def forget_sources(self, track_ids: Any) -> int:
         """Drop every stored point that came from one of ``track_ids`` (tracks now known to
@@ -119,10 +135,14 @@ class PointMemory:
         keep = np.empty(self._tags.size, dtype=np.bool_)
         n = _not_from(self._tags, ids, keep)
         if n:
-            self._points_odom = self._points_odom[keep]
-            self._stamps = self._stamps[keep]
-            self._tags = self._tags[keep]
+            self._keep(keep)
         return n
+
+    def _keep(self, mask: np.ndarray) -> None:
+        self._points_odom = self._points_odom[mask]
+        self._stamps = self._stamps[mask]
+        self._ages = self._ages[mask]
+        self._tags = self._tags[mask]
 
     @property
     def last_stamp_s(self) -> float:
@@ -162,6 +182,7 @@ class PointMemory:
         if jumped:
             self.reset()
         t = max(t, self._last_stamp)  # a small reordering counts as simultaneous
+        self._advance(odom_pose, t)
         self._last_stamp = t
         expired = self._expire(t)
         cfg = self.config
@@ -174,6 +195,7 @@ class PointMemory:
             # A refreshed point keeps its first source: its earlier observation was real.
             cov = covered_by(self._points_odom, new_odom, cfg.point_spacing_m)
             refreshed, free = refresh(cov, self._stamps, t)
+            refresh(cov, self._ages, self._clock)
             near, new_odom, tags = near[free], new_odom[free], tags[free]
         if near.shape[0] == 0:
             return MemoryUpdate(bool(jumped), 0, int(refreshed), expired, len(self))
@@ -182,16 +204,31 @@ class PointMemory:
         _, _, idx = reduce_cloud(near, cfg.max_range_m, cfg.point_spacing_m, return_index=True)
         self._points_odom = np.concatenate((self._points_odom, new_odom[idx]))
         self._stamps = np.concatenate((self._stamps, np.full(idx.size, t)))
+        self._ages = np.concatenate((self._ages, np.full(idx.size, self._clock)))
         self._tags = np.concatenate((self._tags, tags[idx]))
         return MemoryUpdate(bool(jumped), int(idx.size), int(refreshed), expired, len(self))
 
+    def _advance(self, pose: Pose2D, t: float) -> None:
+        """Run the motion clock over the interval since the last measurement: by its
+        length if the body moved faster than the still thresholds, else not at all."""
+        last = self._last_pose
+        self._last_pose = pose
+        if last is None or not math.isfinite(self._last_stamp):
+            return
+        dt = t - self._last_stamp
+        if dt <= 0.0:
+            return
+        cfg = self.config
+        dist = math.hypot(pose.x_m - last.x_m, pose.y_m - last.y_m)
+        turn = abs(math.remainder(pose.yaw_rad - last.yaw_rad, math.tau))
+        if dist >= cfg.still_speed_mps * dt or turn >= cfg.still_yaw_rate_radps * dt:
+            self._clock += dt
+
     def _expire(self, now: float) -> int:
-        alive = self._stamps >= now - self.config.memory_s
+        alive = self._ages >= self._clock - self.config.memory_s
         dropped = int(alive.size - np.count_nonzero(alive))
         if dropped:
-            self._points_odom = self._points_odom[alive]
-            self._stamps = self._stamps[alive]
-            self._tags = self._tags[alive]
+            self._keep(alive)
         return dropped
 
     def points(self, pose_now: Pose2D, stamp_s: float | None = None) -> np.ndarray:
@@ -200,8 +237,8 @@ class PointMemory:
         that time are left out (the store itself only expires on ``add``)."""
         if not isinstance(pose_now, Pose2D):
             raise ValueError(f"pose_now must be a Pose2D, got {type(pose_now).__name__}")
-        pts, stamps = self._points_odom, self._stamps
+        pts = self._points_odom
         if stamp_s is not None:
-            keep = stamps >= stamp("stamp_s", stamp_s) - self.config.memory_s
+            keep = self._ages >= self._clock_at(stamp("stamp_s", stamp_s)) - self.config.memory_s
             pts = pts[keep]
         return pose_now.inverse().apply(pts)
