@@ -62,7 +62,7 @@ def test_points_do_not_age_at_rest():
         mem.add(np.zeros((0, 2)), Pose2D(0.001 * (k % 2), 0.0, 0.0), 0.1 * k)
     assert len(mem) == 1
     for k in range(1, 32):  # then 3.1 s at 0.5 m/s: it expires once 3 s in motion have passed
-        up = mem.add(np.zeros((0, 2)), Pose2D(0.05 * k, 0.0, 0.0), 10.0 + 0.1 * k)
+        mem.add(np.zeros((0, 2)), Pose2D(0.05 * k, 0.0, 0.0), 10.0 + 0.1 * k)
         if k < 30:  # (k = 30: 3 s to rounding, either way)
             assert len(mem) == 1, k
     assert len(mem) == 0
