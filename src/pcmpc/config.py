@@ -569,12 +569,19 @@ class CostToGoConfig:
     enabled: add it on steps where a cluster blocks the straight way to the goal.
     weight: w, cost per m^2 of excess (>= 0). cell_m: the grid's cell (m, > 0).
     margin_m: the grid reaches this far beyond the horizon's reach plus d (m, >= 0).
+
+    diff_drive only (pcmpc.ground_terminal): ground_excess: the excess field for the body
+    origin too (with enabled). heading_weight: w_h (>= 0, 0: off), the terminal cost
+    w_h sin^2((theta_N - phi) / 2) of ending the horizon facing away from the waypoint
+    (phi its bearing).
     """
 
     enabled: bool = True
     weight: float = 100.0
     cell_m: float = 0.1
     margin_m: float = 0.5
+    ground_excess: bool = False
+    heading_weight: float = 0.0
 
     def __post_init__(self) -> None:
         o = "cost_to_go"
@@ -584,6 +591,10 @@ class CostToGoConfig:
         object.__setattr__(self, "weight", _positive(o, "weight", self.weight, allow_zero=True))
         object.__setattr__(self, "cell_m", _positive(o, "cell_m", self.cell_m))
         object.__setattr__(self, "margin_m", _positive(o, "margin_m", self.margin_m, allow_zero=True))
+        if not isinstance(self.ground_excess, (bool, np.bool_)):
+            raise ValueError(f"cost_to_go.ground_excess must be true or false, got {self.ground_excess!r}")
+        object.__setattr__(self, "ground_excess", bool(self.ground_excess))
+        object.__setattr__(self, "heading_weight", _positive(o, "heading_weight", self.heading_weight, allow_zero=True))
 
 
 @dataclass(frozen=True)

@@ -29,6 +29,7 @@ from .config import ControllerConfig, Fallback, ModelKind
 from .filter import (FilterState, as_twist, capped_config, filter_problem_config, filter_reference, hold_reason,
                      model_input_from_twist, output_speed, solve_capped, stop_twist, twist_from_model_input)
 from .models import MotionModel, Trajectory, make_model
+from .ground_terminal import with_ground_terminal
 from .multistart import MultiStart, with_cost_to_go
 from .perception import FieldOfView, Measurement, Perception, Pose2D, TrackedObstacle
 from .problem import FIRST_CONSTRAINED_STEP, Problem
@@ -173,14 +174,19 @@ class BackupController:
         )
         self._default_fov = FieldOfView.full_circle(pc.memory.max_range_m)
         # Several starts: omni and diff_drive have starts of their own (pcmpc.multistart,
-        # pcmpc.ground_starts); ackermann runs the single start. The cost-to-go is in the
-        # omni kernels only (and not in the CasADi / alpaqa backends, so a reference
-        # backend solves the OCP without it).
+        # pcmpc.ground_starts); ackermann runs the single start. The cost-to-go (and
+        # diff_drive's terminal terms) are in the compiled kernels only (not in the CasADi /
+        # alpaqa backends, so a reference backend solves the OCP without them).
         omni = not self.config.model.is_ground
         starts = omni or self.config.model.kind is ModelKind.DIFF_DRIVE
         self._multistart = MultiStart(self.config.multistart) if self.config.multistart.enabled and starts else None
         self._cost_to_go = (self.config.cost_to_go if self.config.cost_to_go.enabled and omni
                             and isinstance(self._solver, PenaltySolver) else None)
+        # diff_drive's terminal terms (pcmpc.ground_terminal): also compiled kernels only.
+        ctg = self.config.cost_to_go
+        self._ground_terminal = (ctg if self.config.model.kind is ModelKind.DIFF_DRIVE
+                                 and isinstance(self._solver, PenaltySolver)
+                                 and (ctg.heading_weight > 0.0 or (ctg.enabled and ctg.ground_excess)) else None)
         self.reset()
 
     @property
@@ -279,6 +285,8 @@ class BackupController:
         problem = _build_problem(self.config, v0, reference, points, u_prev, scene, channels=obs.channels)
         if self._cost_to_go is not None:
             problem = with_cost_to_go(problem, points, self._cost_to_go)
+        elif self._ground_terminal is not None:
+            problem = with_ground_terminal(problem, points, self._ground_terminal)
         observed = scene.observed if scene is not None and scene.avoid_unknown else None
         young = obs.young
         if self._multistart is None:

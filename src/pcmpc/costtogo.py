@@ -30,7 +30,7 @@ import numpy as np
 
 from ._heap import heap_pop, heap_push
 
-__all__ = ["TerminalField", "NO_TERMINAL", "excess_field", "terminal_excess", "INSIDE_SLOWNESS"]
+__all__ = ["TerminalField", "NO_TERMINAL", "NO_HEADING", "excess_field", "terminal_excess", "INSIDE_SLOWNESS"]
 
 #: eikonal slowness inside the discs of radius d (10: a path through a disc costs ten times
 #: its length, so D never prefers cutting through, and stays finite there)
@@ -51,6 +51,10 @@ class TerminalField(NamedTuple):
 
 #: the placeholder of problems without a cost-to-go
 NO_TERMINAL = TerminalField(np.zeros((2, 2)), np.array([0.0, 0.0, 1.0, 0.0, 1.0, 0.0]))
+
+#: the placeholder of a ground problem without a terminal heading term: [w_h = 0, phi]
+#: (pcmpc.ground_terminal; copy it, Problem fields must not share a mutable array)
+NO_HEADING = np.zeros(2)
 
 
 @nb.njit(cache=True, nogil=True)

@@ -7,10 +7,14 @@ Same OCP as the omni one (docs/design.md), with the model of models._unicycle:
 
     f(u) = sum_{j=1..N} |e(x_j)|^2_{Q_x} + sum_{j=0..N-1} |u_j - u_ref|^2_{Q_u} + |u_j - u_{j-1}|^2_{Q_du}
            + w sum_k [max(0, |v'_k| - a_max)^2 + max(0, |s'_k| - s'_max)^2]    (optional limits)
+           + w_X X(p_N)^2 + w_h sin^2((theta_N - phi) / 2)          (optional terminal terms)
     e(x) = [p_x, p_y, 0, v cos theta, v sin theta, 0] - x_ref,
 
 x_ref = [p_ref, v_ref] as for omni (the velocity part compared with the planar velocity
 vector), and v'_k = a_v (K_v u_v,k - v_k) / T_s (the lag's rate over step k; same for s).
+The terminal terms (pcmpc.ground_terminal): X the cost-to-go's excess field
+(pcmpc.costtogo) at the body origin, and a heading term toward the way on (phi): both
+residuals are smooth and enter the Gauss-Newton weight of x_N as 2 w grad r grad r^T.
 Safety: every covering circle centre c_jm = p_j + R(theta_j) o_m of every constrained
 step j >= 2 keeps d + rho from every point, in the penalty form of ``problem`` (the pair
 terms are identical; ``distance_m`` already holds d + rho).
@@ -30,6 +34,7 @@ import math
 import numba as nb
 import numpy as np
 
+from .costtogo import terminal_excess
 from .models import _unicycle as uni
 from .omni_ocp import FIRST_CONSTRAINED_STEP, aux_list_radius2, hessian_pair, penalty_pair
 
@@ -109,6 +114,45 @@ def _rate_penalty(u, X, params, grad, L, want_grad):  # pragma: no cover - compi
 
 
 @nb.njit(cache=True, nogil=True)
+def _terminal_terms(px, py, theta, ocp, L, n):  # pragma: no cover - compiled
+    """The terminal terms at x_N = (px, py, theta, ...): w_X X(p_N)^2 + w_h sin^2((theta -
+    phi) / 2); adds their gradient to L[n] (the adjoint's x_N row). Returns their value."""
+    f = 0.0
+    tw = ocp.terminal_meta[3]
+    if tw > 0.0:
+        xe, xdx, xdy = terminal_excess(ocp.terminal_excess, ocp.terminal_meta, px, py)
+        f += tw * xe * xe
+        L[n, 0] += 2.0 * tw * xe * xdx
+        L[n, 1] += 2.0 * tw * xe * xdy
+    wh = ocp.terminal_heading[0]
+    if wh > 0.0:
+        # sin(e / 2)^2 rather than e^2: smooth and 2 pi periodic (no wrap of theta needed);
+        # d/dtheta = sin(e) / 2.
+        e = theta - ocp.terminal_heading[1]
+        h = math.sin(0.5 * e)
+        f += wh * h * h
+        L[n, 2] += 0.5 * wh * math.sin(e)
+    return f
+
+
+@nb.njit(cache=True, nogil=True)
+def _terminal_hessian(px, py, theta, ocp, H):  # pragma: no cover - compiled
+    """Adds the terminal terms' Gauss-Newton part 2 w grad r grad r^T to H (5 x 5, x_N):
+    r = X(p_N) (grad over p) and r = sin((theta - phi) / 2) (d/dtheta = cos(.) / 2)."""
+    tw = ocp.terminal_meta[3]
+    if tw > 0.0:
+        _, gx, gy = terminal_excess(ocp.terminal_excess, ocp.terminal_meta, px, py)
+        H[0, 0] += 2.0 * tw * gx * gx
+        H[0, 1] += 2.0 * tw * gx * gy
+        H[1, 0] += 2.0 * tw * gx * gy
+        H[1, 1] += 2.0 * tw * gy * gy
+    wh = ocp.terminal_heading[0]
+    if wh > 0.0:
+        ch = math.cos(0.5 * (theta - ocp.terminal_heading[1]))
+        H[2, 2] += 0.5 * wh * ch * ch
+
+
+@nb.njit(cache=True, nogil=True)
 def ground_cost_grad_kernel(u, ocp, pen, lists, grad, ro, with_safety):  # pragma: no cover - compiled
     """problem.cost_grad_kernel for a ground model: (f, penalty term, min r^2) at u (3N,),
     gradient into grad (3N,). ocp: GroundOcpData; ro: GroundRollout (X: the rollout of u
@@ -160,6 +204,7 @@ def ground_cost_grad_kernel(u, ocp, pen, lists, grad, ro, with_safety):  # pragm
         L[j, 2] = 2.0 * v * (c * q4 - sn * q3)
         L[j, 3] = 2.0 * (c * q3 + sn * q4)
         L[j, 4] = 0.0
+    f += _terminal_terms(X[n, 0], X[n, 1], X[n, 2], ocp, L, n)
     if want:
         for i in range(3 * n):
             grad[i] = 0.0
@@ -287,7 +332,8 @@ def ground_cost_grad_kernel(u, ocp, pen, lists, grad, ro, with_safety):  # pragm
 def ground_hessians_kernel(u, ocp, pen, lists, ro, nw):  # pragma: no cover - compiled
     """The Gauss-Newton stage Hessians at u for the ground direction: nw.Hx[j] (5 x 5) =
     2 J_e^T Q_x J_e (state cost, J_e = de/dx_j) + the safety terms' J_c^T [c (2 gs)^2
-    (c - o)(c - o)^T] J_c per circle (J_c = dc/d(p_x, p_y, theta)); nw.Hu, nw.Sx: the rate
+    (c - o)(c - o)^T] J_c per circle (J_c = dc/d(p_x, p_y, theta)), Hx[N] also the
+    terminal terms' (the Riccati recursion's terminal weight); nw.Hu, nw.Sx: the rate
     penalty's. Leaves ro.X, ro.J, ro.C, ro.DC at u (the step cap reads them) and maintains
     the neighbour lists. Returns the number of active pairs."""
     n = u.shape[0] // 3
@@ -329,6 +375,7 @@ def ground_hessians_kernel(u, ocp, pen, lists, ro, nw):  # pragma: no cover - co
                     h += E[a, r] * acc
                 Hx[j, a, b] = 2.0 * h
                 Hx[j, b, a] = 2.0 * h
+    _terminal_hessian(X[n, 0], X[n, 1], X[n, 2], ocp, Hx[n])
     # Safety: per circle the 2 x 2 Gauss-Newton part, mapped through J_c = [I_2, dc/dtheta].
     centres_kernel(X, ocp.offsets, C, DC, FIRST_CONSTRAINED_STEP)
     nc = ocp.offsets.shape[0]

@@ -261,6 +261,10 @@ class GroundOcpData(NamedTuple):
     keeps them); counts cull for the farthest circle. xref (6,) weighs [p (m), the planar
     velocity vector (v cos theta, v sin theta, 0)]; inputs (3N,) = (v_ref, s_ref, 0) per
     step, lo = hi = 0 on the third slot.
+
+    Terminal terms (pcmpc.ground_terminal; weight 0 when unused): terminal_excess,
+    terminal_meta as in OcpData (the cost adds w X(p_N)^2 at the body origin p_N);
+    terminal_heading (2,): [w_h, phi (rad)], the cost adds w_h sin^2((theta_N - phi) / 2).
     """
 
     x0: np.ndarray
@@ -282,6 +286,9 @@ class GroundOcpData(NamedTuple):
     aux: np.ndarray
     aux_counts: np.ndarray
     aux_distance_m: float
+    terminal_excess: np.ndarray
+    terminal_meta: np.ndarray
+    terminal_heading: np.ndarray
 
 
 class GroundRollout(NamedTuple):

@@ -283,11 +283,13 @@ def detour_paths(blocking: Blocking, max_count: int) -> list[tuple[tuple[int, ..
 
 
 def with_cost_to_go(problem: Problem, points_m: np.ndarray, config: CostToGoConfig,
-                    blocking: Blocking | None = None) -> Problem:
+                    blocking: Blocking | None = None, distance_m: float | None = None) -> Problem:
     """The problem with the terminal cost-to-go (pcmpc.costtogo) when a cluster blocks the
     straight way to the goal; unchanged otherwise (the excess is zero in straight view).
     points_m (P, 2): the cloud the field is built on (the controller's, before culling:
-    the way around may lead beyond the horizon's reach)."""
+    the way around may lead beyond the horizon's reach). distance_m: the field's disc
+    radius (default problem.distance_m; a ground footprint's body origin keeps more,
+    pcmpc.ground_terminal)."""
     blocking = blocking_clusters(problem) if blocking is None else blocking
     if not blocking.blocked or config.weight <= 0.0:
         return problem
@@ -309,7 +311,8 @@ def with_cost_to_go(problem: Problem, points_m: np.ndarray, config: CostToGoConf
         near = np.abs(pts).max(axis=1) <= half + problem.distance_m if pts.shape[0] else np.zeros(0, dtype=bool)
         pts = np.ascontiguousarray(pts[near])
     reach = _reach_m(problem)
-    field = excess_field(pts, blocking.goal_m, problem.distance_m, half, config.cell_m, config.weight)
+    field = excess_field(pts, blocking.goal_m, problem.distance_m if distance_m is None else float(distance_m),
+                         half, config.cell_m, config.weight)
     if terminal_excess(field.excess, field.meta, 0.0, 0.0)[0] > reach:
         # The way around is longer than the horizon can fly: it leads beyond what the
         # grid shows (where the field assumes free space), e.g. along a 20 m wall (paper

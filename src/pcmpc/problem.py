@@ -48,7 +48,7 @@ import numpy as np
 
 from .cloud import reduce_cloud
 from .config import ControllerConfig, ModelKind
-from .costtogo import NO_TERMINAL, TerminalField
+from .costtogo import NO_HEADING, NO_TERMINAL, TerminalField
 from .footprint import Covering
 from .ground_ocp import ground_cost_grad_kernel
 from .kernel_data import NO_MULTIPLIERS, GroundOcpData, GroundRollout, NeighbourLists, OcpData, Penalty, Rollout
@@ -195,8 +195,12 @@ class Problem:
     unknown_counts: np.ndarray
     unknown_distance_m: float
     channels: np.ndarray = field(default_factory=lambda: np.zeros(0))
-    #: the cost-to-go beyond the horizon (pcmpc.costtogo; omni only, NO_TERMINAL: none)
+    #: the cost-to-go beyond the horizon (pcmpc.costtogo; NO_TERMINAL: none); a ground
+    #: model's is evaluated at the body origin p_N (pcmpc.ground_terminal)
     terminal: TerminalField = NO_TERMINAL
+    #: a ground model's terminal heading term [w_h, phi (rad)]: w_h sin^2((theta_N - phi) / 2)
+    #: (pcmpc.ground_terminal; w_h = 0: none; omni ignores it)
+    terminal_heading: np.ndarray = field(default_factory=lambda: NO_HEADING.copy())
     #: omni with a footprint off the origin: (cloud, counts, movers, mover distances, aux,
     #: aux counts) shifted per circle, what the kernels constrain (see _sorted_copies)
     _copies: tuple | None = field(default=None, repr=False, compare=False)
@@ -365,6 +369,9 @@ class Problem:
                 aux=self.unknown_m,
                 aux_counts=self.unknown_counts,
                 aux_distance_m=float(self.unknown_distance_m),
+                terminal_excess=self.terminal.excess,
+                terminal_meta=self.terminal.meta,
+                terminal_heading=self.terminal_heading,
             )
         if self._copies is not None:
             cloud, counts, movers, mdist, aux, acounts = self._copies

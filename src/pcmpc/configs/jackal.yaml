@@ -24,6 +24,11 @@ safety:
   # 0.37 m for the centre, i.e. 0.12 m beside the 0.25 m side circles; 0.08 m plus the
   # cloud's and the memory's 1 cm spacings keeps 2 cm of that.
   distance_m: 0.08
+cost_to_go:
+  # The terminal heading term (pcmpc.ground_terminal): at rest with the waypoint beside or
+  # behind, u = 0 is a stationary point of the unicycle's cost; w_h sin^2((theta_N - phi) / 2)
+  # prices ending the horizon facing away from it (docs/results_ground.md, "A heading to go").
+  heading_weight: 50.0
 solver:
   initial_penalty: 10000.0        # as ground_robot.yaml (goals 10 m away)
   time_budget_s: 0.05

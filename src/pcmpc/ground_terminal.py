@@ -1,0 +1,87 @@
+"""Terminal terms of the diff-drive OCP: a heading to go and the cost-to-go's excess field
+at the horizon's end (the kernels' side is ground_ocp._terminal_terms; see
+docs/results_ground.md, "A heading to go for diff_drive").
+
+Why: a unicycle at rest with its waypoint beside or behind sits on a stationary point of
+the paper's cost. Turning on the spot moves no predicted position to first order, the
+speed is at its lower bound (forward only: the 270 degree lidar's blind wedge is behind),
+and its gradient there points backwards (the goal's component along the heading is
+negative). On the BARN Jackal runs this is where most runs end: OPTIMAL at v = w = 0 for
+the last 40-80 steps, the planner's waypoint 0.9-1.0 m away at a bearing of 66-166
+degrees. The turn starts of pcmpc.ground_starts do not leave it either: turning ~130
+degrees takes most of the 2 s horizon with the yaw lag, and the input and input-rate
+weights on w (1 and 20 per (rad/s)^2, the omni model's weights per m/s) make the turn
+cost more within the horizon than standing, so every start converges back to the rest.
+
+The heading term w_h sin^2((theta_N - phi) / 2), phi the bearing of the waypoint from the
+vehicle, prices what the horizon leaves out: a base that ends the horizon facing away
+from its way has to turn before it can make progress. It is 0 facing the waypoint and
+w_h facing away; its gradient with respect to the yaw-rate inputs is not zero at rest
+(theta_N is linear in them), which removes the stationary point. Within ``FADE_RADIUS_M``
+of the waypoint the bearing means little (it swings as the base passes it), so the weight
+fades with the squared distance there. Only where nothing blocks the straight way to the
+waypoint (pcmpc.multistart's blocking test): in front of an obstacle the way on is a
+detour, which ends the horizon facing away from the waypoint; the term would hold the
+base in front of it (a wall across the way: the multi-start's detours no longer win), and
+the detour starts and the excess field are what handles that case.
+
+The excess field (pcmpc.costtogo, as the omni model's): w X(p_N)^2 at the body origin,
+with the discs of radius d + the footprint's half-width (what the body origin keeps when
+the body passes sideways, the gap planner's inflation), optional
+(``cost_to_go.ground_excess``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+from .config import CostToGoConfig, ModelKind
+from .footprint import FootprintConfig, FootprintKind
+from .multistart import blocking_clusters, with_cost_to_go
+from .problem import Problem
+
+__all__ = ["FADE_RADIUS_M", "half_width_m", "heading_term", "with_ground_terminal"]
+
+#: within this distance of the waypoint the heading term's weight fades as (r / R)^2 (m):
+#: the body's length (0.5 m for the Jackal), inside which the bearing swings as it passes
+FADE_RADIUS_M = 0.5
+
+
+def half_width_m(footprint: FootprintConfig) -> float:
+    """The distance (m) from the body origin to the footprint's boundary at its nearest:
+    the circle's radius, or the polygon's nearest edge (0.215 m for the Jackal)."""
+    if footprint.kind is FootprintKind.CIRCLE:
+        return float(footprint.radius_m)
+    v = np.asarray(footprint.vertices_m, dtype=float)
+    a, b = v, np.roll(v, -1, axis=0)
+    ab = b - a
+    t = np.clip(-(a * ab).sum(axis=1) / np.maximum((ab * ab).sum(axis=1), 1e-300), 0.0, 1.0)
+    return float(np.hypot(*(a + t[:, None] * ab).T).min())
+
+
+def heading_term(problem: Problem, weight: float) -> np.ndarray:
+    """[w_h, phi (rad)] for the problem's waypoint (local frame): phi its bearing, w_h the
+    weight faded within FADE_RADIUS_M (ground_ocp's terminal_heading layout)."""
+    g = problem.reference[:2]
+    r = float(math.hypot(g[0], g[1]))
+    if weight <= 0.0 or r <= 1e-9:
+        return np.zeros(2)
+    fade = min(1.0, r / FADE_RADIUS_M) ** 2
+    return np.array([float(weight) * fade, math.atan2(g[1], g[0])])
+
+
+def with_ground_terminal(problem: Problem, points_m: np.ndarray, config: CostToGoConfig) -> Problem:
+    """The diff-drive problem with its terminal terms (module docstring): the heading term
+    when config.heading_weight > 0 and nothing blocks the way to the waypoint, the excess field when config.enabled and
+    config.ground_excess (on steps where a cluster blocks the way, as omni's). points_m
+    (P, 2): the cloud the field is built on."""
+    if problem.config.model.kind is not ModelKind.DIFF_DRIVE:
+        return problem
+    if config.enabled and config.ground_excess:
+        problem = with_cost_to_go(problem, points_m, config, distance_m=problem.distance_m + half_width_m(problem.config.footprint))
+    if config.heading_weight > 0.0 and not blocking_clusters(problem).blocked:
+        problem = dataclasses.replace(problem, terminal_heading=heading_term(problem, config.heading_weight))
+    return problem
