@@ -8,10 +8,13 @@ speed is at its lower bound (forward only: the 270 degree lidar's blind wedge is
 and its gradient there points backwards (the goal's component along the heading is
 negative). On the BARN Jackal runs this is where most runs end: OPTIMAL at v = w = 0 for
 the last 40-80 steps, the planner's waypoint 0.9-1.0 m away at a bearing of 66-166
-degrees. The turn starts of pcmpc.ground_starts do not leave it either: turning ~130
-degrees takes most of the 2 s horizon with the yaw lag, and the input and input-rate
-weights on w (1 and 20 per (rad/s)^2, the omni model's weights per m/s) make the turn
-cost more within the horizon than standing, so every start converges back to the rest.
+degrees. The base gets there by slowing down while the waypoint swings to its side
+(nothing in the 2 s horizon pays for turning early), and by the time it is behind, the
+base often stands where turning on the spot is no longer feasible (the covering circles
+sweep 0.477 m, BARN's passages leave 0.35-0.42 m), or turning ~130 degrees takes most of
+the horizon with the yaw lag and the input and input-rate weights on w (1 and 20 per
+(rad/s)^2, the omni model's per m/s) make it cost more within the horizon than standing:
+the turn starts of pcmpc.ground_starts converge back to the rest.
 
 The heading term w_h sin^2((theta_N - phi) / 2), phi the bearing of the waypoint from the
 vehicle, prices what the horizon leaves out: a base that ends the horizon facing away
@@ -28,7 +31,10 @@ the detour starts and the excess field are what handles that case.
 The excess field (pcmpc.costtogo, as the omni model's): w X(p_N)^2 at the body origin,
 with the discs of radius d + the footprint's half-width (what the body origin keeps when
 the body passes sideways, the gap planner's inflation), optional
-(``cost_to_go.ground_excess``).
+(``cost_to_go.ground_excess``). Its weight wants to be lower than omni's: p_N is not
+affine in the inputs here, and the Gauss-Newton direction leaves out 2 w X d2p_N/du2
+(the heading's curvature), so a large w X slows the single solve (at w = 100 up to
+40 ms on bench/solver.py's diff_drive instances, at 10 at most 1.1 ms).
 """
 
 from __future__ import annotations

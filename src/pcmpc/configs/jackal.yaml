@@ -25,13 +25,11 @@ safety:
   # cloud's and the memory's 1 cm spacings keeps 2 cm of that.
   distance_m: 0.08
 cost_to_go:
-  # The terminal terms of pcmpc.ground_terminal (docs/results_ground.md, "A heading to go"):
-  # at rest with the waypoint beside or behind, u = 0 is a stationary point of the
+  # The terminal heading term of pcmpc.ground_terminal (docs/results_ground.md, "A heading
+  # to go"): at rest with the waypoint beside or behind, u = 0 is a stationary point of the
   # unicycle's cost; w_h sin^2((theta_N - phi) / 2) prices ending the horizon facing away
-  # from it (where nothing blocks the way to it). Where something does, the cost-to-go's
-  # excess field at the body origin (discs of d + the footprint's half-width).
-  heading_weight: 100.0
-  ground_excess: true
+  # from it (where nothing blocks the way to it).
+  heading_weight: 50.0
 solver:
   initial_penalty: 10000.0        # as ground_robot.yaml (goals 10 m away)
   time_budget_s: 0.05
