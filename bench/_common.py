@@ -163,6 +163,8 @@ class MultiStartSolver:
     carries over between instances (reset before each solve)."""
 
     def __init__(self, cfg, settings: SolverConfig | None = None):
+        import dataclasses
+
         from pcmpc import BackupController
         from pcmpc.controller import _ranks_better
         from pcmpc.multistart import MultiStart
@@ -171,8 +173,7 @@ class MultiStartSolver:
         self.cfg = cfg.replace(solver=settings) if settings is not None else cfg
         self.solver = PenaltySolver(self.cfg.solver, self.cfg.horizon_steps)
         self._brake = BackupController(self.cfg.replace(multistart={"enabled": False})).fallback_inputs
-        self._ms = MultiStart(self.cfg.multistart.__class__(enabled=True, max_starts=self.cfg.multistart.max_starts,
-                                                           hysteresis_relative=self.cfg.multistart.hysteresis_relative))
+        self._ms = MultiStart(dataclasses.replace(self.cfg.multistart, enabled=True))
         self._better = _ranks_better
         self.last_report = None
 

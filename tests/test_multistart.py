@@ -191,6 +191,57 @@ def test_multistart_is_never_worse_than_the_single_start(kind, seed, n, warm):
         assert multi.cost <= single.cost * (1 + 1e-9) + 1e-9, ms.last_report
 
 
+def _multistart_cost(cfg, prob, screen_iterations):
+    n = cfg.horizon_steps
+    ms = MultiStart(MultiStartConfig(screen_iterations=screen_iterations))
+    brake = BackupController(cfg).fallback_inputs(prob.velocity_mps)
+    res = ms.solve(_solver(n), prob, np.zeros((n, 3)), brake, None, _rank(cfg.solver.constraint_tolerance_m),
+                   _ranks_better)
+    return res, ms.last_report
+
+
+@pytest.mark.parametrize("n, cases", [
+    (20, [(kind, seed) for kind in KINDS for seed in range(1000, 1020)]),
+    # N = 40: the two seeded mazes where a detour's minimum is 10-16 % below the warm
+    # start's (bench/solver.py); the screening must not drop those detours.
+    (40, [("maze", 1004), ("maze", 1008)]),
+])
+def test_screening_keeps_the_minimum_of_full_detour_solves(n, cases):
+    cfg = ControllerConfig(horizon_steps=n, solver=SOLVER)
+    dropped = 0
+    for kind, seed in cases:
+        prob = make_instance(kind, seed, cfg).problem(cfg)
+        full, _ = _multistart_cost(cfg, prob, 0)
+        screened, report = _multistart_cost(cfg, prob, MultiStartConfig().screen_iterations)
+        dropped += len(report.screened_out)
+        # Same minimum: the two runs differ only in where the detour's solve stops inside
+        # the solver's tolerance (measured below 1e-5 relative); 1e-4 is the benchmarks'
+        # "below IPOPT" threshold. Never a worse one.
+        assert screened.cost <= full.cost * (1 + 1e-4), (kind, seed, report)
+        assert screened.max_violation_m <= cfg.solver.constraint_tolerance_m + 1e-9
+        if n == 40:
+            assert not report.screened_out, (kind, seed, report)
+            assert screened.cost < 0.95 * _solver(n).solve(prob).cost  # the detour's minimum
+    if n == 20:
+        # The saving: most detours at N = 20 slide back into the warm solution's basin
+        # (every cylinder detour did; bench/solver.py), the screening drops them.
+        assert dropped >= len(cases) // 2
+
+
+def test_solver_settings_override_is_that_configuration():
+    cfg = ControllerConfig(horizon_steps=20, solver=SOLVER)
+    prob = make_instance("cylinder", 1003, cfg).problem(cfg)
+    capped = SolverConfig(time_budget_s=10.0, max_outer_iterations=1, max_inner_iterations=5)
+    a = _solver(20).solve(prob, settings=capped)
+    b = PenaltySolver(capped, 20).solve(prob)
+    np.testing.assert_array_equal(a.inputs_mps, b.inputs_mps)
+    assert a.inner_iterations == b.inner_iterations <= 5
+    # The next call without the override is the solver's own configuration again.
+    np.testing.assert_array_equal(_solver(20).solve(prob).inputs_mps, PenaltySolver(SOLVER, 20).solve(prob).inputs_mps)
+    with pytest.raises(ValueError, match="lbfgs_memory"):
+        _solver(20).solve(prob, settings=SolverConfig(lbfgs_memory=3))
+
+
 def test_disabled_multistart_is_the_single_solve():
     cfg = ControllerConfig(horizon_steps=20, solver=SOLVER, multistart=MultiStartConfig(enabled=False),
                            cost_to_go={"enabled": False})
@@ -233,6 +284,8 @@ def test_side_of_uses_the_nearest_blocking_cluster():
         ("max_starts", 0, "multistart.max_starts"),
         ("hysteresis_relative", -0.1, "multistart.hysteresis_relative"),
         ("hysteresis_relative", 1.0, "multistart.hysteresis_relative"),
+        ("screen_iterations", -1, "multistart.screen_iterations"),
+        ("screen_iterations", 2.5, "multistart.screen_iterations"),
     ],
 )
 def test_config_is_validated_with_the_field_name(field, value, needle):
@@ -245,6 +298,8 @@ def test_config_round_trips_through_yaml(tmp_path):
 
     cfg = ControllerConfig(multistart={"enabled": False, "max_starts": 3, "hysteresis_relative": 0.1})
     assert cfg.multistart == MultiStartConfig(False, 3, 0.1)
+    cfg = cfg.replace(multistart={"enabled": False, "max_starts": 3, "hysteresis_relative": 0.1,
+                                  "screen_iterations": 0})
     save_config(cfg, tmp_path / "c.yaml")
     assert load_config(tmp_path / "c.yaml") == cfg
     with pytest.raises(ValueError, match="multistart"):

@@ -541,11 +541,17 @@ class MultiStartConfig:
       than the one chosen at the last step wins only if its cost is lower than the best
       of the previous side by more than this fraction of it (dimensionless, in [0, 1)).
       Default 0.05: see docs/design.md ("Multi-start", hysteresis) for how it was derived.
+    screen_iterations: a detour start first runs this many inner iterations (the first
+      penalty only); when its iterate has left the detour's side for the side of a solution
+      already solved this step, it is dropped (it slides into that solution's basin), else
+      its solve continues from there (>= 0; 0: every detour runs its full solve). Omni
+      only. Default 8: see docs/design.md ("Multi-start", screening).
     """
 
     enabled: bool = True
     max_starts: int = 4
     hysteresis_relative: float = 0.05
+    screen_iterations: int = 8
 
     def __post_init__(self) -> None:
         o = "multistart"
@@ -557,6 +563,7 @@ class MultiStartConfig:
         if h >= 1.0:
             raise ValueError(f"multistart.hysteresis_relative must be in [0, 1), got {self.hysteresis_relative!r}")
         object.__setattr__(self, "hysteresis_relative", h)
+        object.__setattr__(self, "screen_iterations", _int_at_least(o, "screen_iterations", self.screen_iterations, 0))
 
 
 @dataclass(frozen=True)

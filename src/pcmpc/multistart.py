@@ -45,6 +45,18 @@ relative threshold ``multistart.hysteresis_relative`` than the best candidate of
 previous side (and no worse in rank); otherwise the previous side is kept. The remembered
 side is forgotten when nothing blocks the way to the goal.
 
+**Screening** (``multistart.screen_iterations``, omni with a PenaltySolver). Most detour
+starts slide back into the basin of a solution already solved this step (at N = 20 every
+detour of the seeded cylinder instances converged to the warm start's minimum), and their
+full solve is the larger part of a step's time. So a detour first runs
+``screen_iterations`` inner iterations at the first penalty (the solver's own settings,
+capped: ``PenaltySolver.solve(settings=...)``); it is dropped when that iterate is in the
+basin of a usable solved solution (``_in_solved_basin``): it has left its own first side
+for that solution's side, or it is within d of that solution's positions at every step
+(two solutions passing a cluster on different sides are about 2d apart there: measured on
+the seeded instances, the same minimum's iterates were within 0.5 m, different minima
+1.4 m and more apart). Otherwise its solve continues from the screened iterate.
+
 Start generation: only ``model_starts`` (the polylines as inputs) and the brake start's
 inputs depend on the model; ``detour_paths``, the sides and the selection are model-free
 geometry. Omni: ``detour_starts``, velocity vectors along the polyline (N, 3), m/s, local
@@ -69,7 +81,8 @@ from .costtogo import excess_field, terminal_excess
 from . import ground_starts
 from .hashgrid import components
 from .problem import Problem
-from .solver import SolveResult, SolveStatus, Solver
+from .config import SolverConfig
+from .solver import PenaltySolver, SolveResult, SolveStatus, Solver
 
 __all__ = [
     "Start",
@@ -140,7 +153,9 @@ class Blocking:
 class MultiStartReport:
     """What the last multi-start step did: kinds (one per solved start, in order), sides
     (side_of each solution), costs, the index of the chosen one, whether the hysteresis
-    kept the previous side against a cheaper candidate, solve_time_s for all starts (s)."""
+    kept the previous side against a cheaper candidate, solve_time_s for all starts (s),
+    and screened_out: the side chains of the detour starts dropped by the screening (module
+    docstring, "Screening"), not among the solved ones."""
 
     kinds: tuple[str, ...]
     sides: tuple[int, ...]
@@ -148,6 +163,7 @@ class MultiStartReport:
     chosen: int
     held_by_hysteresis: bool
     solve_time_s: float
+    screened_out: tuple[tuple[int, ...], ...] = ()
 
 
 @nb.njit(cache=True, nogil=True)
@@ -417,6 +433,23 @@ def side_of(positions_m: np.ndarray, blocking: Blocking) -> int:
     return 1 if lat > 0 else -1
 
 
+def _in_solved_basin(side: int, positions_m: np.ndarray, own_side: int, results: Sequence[SolveResult],
+                     sides: Sequence[int], paths: Sequence[np.ndarray | None], distance_m: float) -> bool:
+    """Whether a screened detour iterate (its side and predicted positions (N+1, 3)) is in
+    the basin of a usable solution already solved this step (module docstring,
+    "Screening"): it left its own first side own_side for that solution's side, or it is
+    within distance_m (d) of that solution's positions at every step."""
+    for r, s, P in zip(results, sides, paths):
+        if P is None or r.status is SolveStatus.NOT_FINITE or not math.isfinite(r.cost):
+            continue
+        if side != own_side and side == s:
+            return True
+        gap = positions_m[:, :2] - P[:, :2]
+        if float(np.einsum("ij,ij->i", gap, gap).max()) < distance_m * distance_m:
+            return True
+    return False
+
+
 def _warm_up() -> None:
     """Load (or compile) the kernels now, so that the first control step meets its deadline."""
     pts = np.array([[1.0, 0.0], [1.0, 0.1]])
@@ -441,12 +474,28 @@ class MultiStart:
             raise ValueError(f"config must be a MultiStartConfig, got {type(config).__name__}")
         self.config = config
         self.last_report: MultiStartReport | None = None
+        self._screen_key: SolverConfig | None = None
+        self._screen_cfg: SolverConfig | None = None
         self.reset()
         _warm_up()
 
     def reset(self) -> None:
         """Forget the side chosen at the last step."""
         self._side = 0
+
+    def _screen_settings(self, solver: Solver, problem: Problem) -> SolverConfig | None:
+        """The screening solve's settings for this solver (its own, capped to the first
+        penalty and screen_iterations inner iterations), None when there is no screening:
+        off, a ground model (not measured there), or a solver without per-call settings."""
+        k = self.config.screen_iterations
+        if k <= 0 or problem.config.model.is_ground or not isinstance(solver, PenaltySolver):
+            return None
+        base = solver.settings
+        if self._screen_key is not base:
+            self._screen_key = base
+            self._screen_cfg = dataclasses.replace(base, max_outer_iterations=1,
+                                                   max_inner_iterations=min(k, base.max_inner_iterations))
+        return self._screen_cfg
 
     @property
     def side(self) -> int:
@@ -485,14 +534,40 @@ class MultiStart:
         results: list[SolveResult] = []
         sides: list[int] = []
         keys: list[Sequence[float]] = []
+        screen = self._screen_settings(solver, problem) if blocking.blocked else None
+        screened_out: list[tuple[int, ...]] = []
+        spent = [0, 0]  # inner, outer iterations of the dropped screening solves
 
-        def run(start: Start) -> None:
+        paths: list[np.ndarray | None] = []  # predicted positions (N+1, 3) of each result
+
+        def side_of_inputs(u: np.ndarray) -> tuple[int, np.ndarray | None]:
+            if not bool(np.all(np.isfinite(u))):
+                return 0, None
+            P = problem.predict(u)[0]
+            return side_of(P, blocking), P
+
+        def run(start: Start) -> bool:
+            """Solve from start; False when the screening dropped it."""
             remaining = None if budget is None else budget - (time.perf_counter() - t0)
-            res = solver.solve(problem, warm_start=start.inputs_mps, time_budget_s=remaining)
+            u0 = start.inputs_mps
+            if screen is not None and start.kind == "detour" and start.sides:
+                pre = solver.solve(problem, warm_start=u0, time_budget_s=remaining, settings=screen)
+                spent[0] += pre.inner_iterations
+                spent[1] += pre.outer_iterations
+                side, P = side_of_inputs(pre.inputs_mps)
+                if P is not None and _in_solved_basin(side, P, start.sides[0], results, sides, paths,
+                                                      problem.distance_m):
+                    screened_out.append(start.sides)
+                    return False
+                u0 = pre.inputs_mps
+                remaining = None if budget is None else budget - (time.perf_counter() - t0)
+            res = solver.solve(problem, warm_start=u0, time_budget_s=remaining)
             results.append(res)
-            finite = bool(np.all(np.isfinite(res.inputs_mps)))
-            sides.append(side_of(problem.predict(res.inputs_mps)[0], blocking) if finite else 0)
+            side, P = side_of_inputs(res.inputs_mps)
+            sides.append(side)
+            paths.append(P)
             keys.append(rank(res))
+            return True
 
         run(starts[0])
         detours = [
@@ -512,20 +587,21 @@ class MultiStart:
         for st in pending[: cfg.max_starts - 1]:
             if budget is not None and time.perf_counter() - t0 >= budget:
                 break
-            starts.append(st)
-            run(st)
+            if run(st):
+                starts.append(st)
         chosen, held = self._select(results, sides, keys, ranks_better)
         if blocking.blocked and sides[chosen] != 0:
             self._side = sides[chosen]
         elapsed = time.perf_counter() - t0
         self.last_report = MultiStartReport(
             tuple(s.kind for s in starts), tuple(sides), tuple(r.cost for r in results), chosen, held, elapsed,
+            tuple(screened_out),
         )
         best = results[chosen]
         return SolveResult(
             inputs_mps=best.inputs_mps, status=best.status,
-            inner_iterations=sum(r.inner_iterations for r in results),
-            outer_iterations=sum(r.outer_iterations for r in results),
+            inner_iterations=spent[0] + sum(r.inner_iterations for r in results),
+            outer_iterations=spent[1] + sum(r.outer_iterations for r in results),
             solve_time_s=elapsed, cost=best.cost, max_violation_m=best.max_violation_m,
             fixed_point_residual=best.fixed_point_residual, penalty=best.penalty,
         )

@@ -242,6 +242,8 @@ class PenaltySolver:
         self._ground_box: tuple = (None, None, None)
         self._settings_key: SolverConfig | None = None
         self._settings_kernel: OuterSettings | None = None
+        self._override_key: SolverConfig | None = None
+        self._override_kernel: OuterSettings | None = None
         #: cumulative counters, indexed by the solver.common STAT_* constants (names:
         #: stats_by_name())
         self.stats = np.zeros(STATS_SIZE, dtype=np.int64)
@@ -273,15 +275,20 @@ class PenaltySolver:
             self.settings = original
         self.stats[:] = 0
 
-    def _settings_cache(self) -> OuterSettings:
-        """OuterSettings for the current settings (rebuilt only when they change)."""
+    def _settings_cache(self, override: SolverConfig | None = None) -> OuterSettings:
+        """OuterSettings for the current settings (rebuilt only when they change), or for
+        a per-call override (cached by identity: a multi-start passes the same one)."""
+        if override is not None:
+            if self._override_key is not override:
+                self._override_key = override
+                self._override_kernel = self._kernel_settings(override)
+            return self._override_kernel
         if self._settings_key is not self.settings:
             self._settings_key = self.settings
-            self._settings_kernel = self._kernel_settings()
+            self._settings_kernel = self._kernel_settings(self.settings)
         return self._settings_kernel
 
-    def _kernel_settings(self) -> OuterSettings:
-        st = self.settings
+    def _kernel_settings(self, st: SolverConfig) -> OuterSettings:
         return OuterSettings(
             tolerance=st.tolerance, initial_tolerance=st.initial_tolerance,
             tolerance_update_factor=st.tolerance_update_factor, constraint_tolerance_m=st.constraint_tolerance_m,
@@ -335,13 +342,20 @@ class PenaltySolver:
         problem: Problem,
         warm_start: np.ndarray | None = None,
         time_budget_s: float | None = None,
+        *,
+        settings: SolverConfig | None = None,
     ) -> SolveResult:
         """Solve the OCP from warm_start (shape (N, 3), m/s; default zeros).
 
-        time_budget_s: wall-clock budget (default settings.time_budget_s). Never raises
-        for numerical trouble: the status says what happened.
+        time_budget_s: wall-clock budget (default settings.time_budget_s). settings: this
+        call's SolverConfig instead of self.settings (e.g. the multi-start's screening caps;
+        the work arrays are shared, so its lbfgs_memory must be the solver's). Never raises for numerical trouble: the
+        status says what happened.
         """
-        st = self.settings
+        st = self.settings if settings is None else settings
+        if st.lbfgs_memory != self.settings.lbfgs_memory:
+            raise ValueError(f"settings.lbfgs_memory must be the solver's ({self.settings.lbfgs_memory}): the "
+                             f"L-BFGS work arrays are sized for it, got {st.lbfgs_memory!r}")
         t0 = time.perf_counter()
         budget = st.time_budget_s if time_budget_s is None else float(time_budget_s)
         deadline_ns = time.monotonic_ns() + int(budget * 1e9) if HAVE_KERNEL_CLOCK else NEVER_NS
@@ -359,7 +373,7 @@ class PenaltySolver:
         y = np.zeros((problem.kernel_rows, m)) if use_alm else NO_MULTIPLIERS
         work = self._work_for(problem)
         code, inner, outer, residual, violation, c, f = outer_kernel(
-            u, ocp, y, use_alm, self._settings_cache(), deadline_ns, work, self.stats,
+            u, ocp, y, use_alm, self._settings_cache(settings), deadline_ns, work, self.stats,
         )
         return SolveResult(
             inputs_mps=u.reshape(N, 3).copy(),
