@@ -576,12 +576,18 @@ class CostToGoConfig:
     enabled: add it on steps where a cluster blocks the straight way to the goal.
     weight: w, cost per m^2 of excess (>= 0). cell_m: the grid's cell (m, > 0).
     margin_m: the grid reaches this far beyond the horizon's reach plus d (m, >= 0).
+    long_detours: also add it when the way around is longer than the horizon's reach, if
+      the blocking cluster lies inside the grid (seen whole: a concave cluster in front of
+      the goal); false: never beyond the reach (the previous rule). A blocking cluster that
+      reaches the grid's border with a way around beyond the reach (paper scenario B's
+      wall) never gets it: the vehicle stops.
     """
 
     enabled: bool = True
     weight: float = 100.0
     cell_m: float = 0.1
     margin_m: float = 0.5
+    long_detours: bool = True
 
     def __post_init__(self) -> None:
         o = "cost_to_go"
@@ -591,6 +597,9 @@ class CostToGoConfig:
         object.__setattr__(self, "weight", _positive(o, "weight", self.weight, allow_zero=True))
         object.__setattr__(self, "cell_m", _positive(o, "cell_m", self.cell_m))
         object.__setattr__(self, "margin_m", _positive(o, "margin_m", self.margin_m, allow_zero=True))
+        if not isinstance(self.long_detours, (bool, np.bool_)):
+            raise ValueError(f"cost_to_go.long_detours must be true or false, got {self.long_detours!r}")
+        object.__setattr__(self, "long_detours", bool(self.long_detours))
 
 
 @dataclass(frozen=True)

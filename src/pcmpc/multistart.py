@@ -326,12 +326,36 @@ def with_cost_to_go(problem: Problem, points_m: np.ndarray, config: CostToGoConf
         pts = np.ascontiguousarray(pts[near])
     reach = _reach_m(problem)
     field = excess_field(pts, blocking.goal_m, problem.distance_m, half, config.cell_m, config.weight)
-    if terminal_excess(field.excess, field.meta, 0.0, 0.0)[0] > reach:
-        # The way around is longer than the horizon can fly: it leads beyond what the
-        # grid shows (where the field assumes free space), e.g. along a 20 m wall (paper
-        # scenario B), and would make the vehicle slide along it instead of stopping.
+    if terminal_excess(field.excess, field.meta, 0.0, 0.0)[0] > reach and not (
+            config.long_detours and _blocking_inside_grid(pts, blocking, field, problem.distance_m)):
+        # The way around is longer than the horizon can fly and the blocking cluster
+        # reaches the grid's border: the way leads through what the grid does not show
+        # (where the field assumes free space), e.g. along a 20 m wall (paper scenario B),
+        # and would make the vehicle slide along it instead of stopping. A cluster inside
+        # the grid (a concave one in front of the goal) is seen whole: its way around is
+        # real, whatever its length.
         return problem
     return dataclasses.replace(problem, terminal=field)
+
+
+def _blocking_inside_grid(points_m: np.ndarray, blocking: Blocking, field, distance_m: float) -> bool:
+    """Whether the nearest blocking cluster, taken on the field's points (P, 2) (the culled
+    cloud cuts clusters at the horizon's reach), keeps d from the field grid's border (its
+    discs stay inside the grid, so the march sees the whole way around it)."""
+    if points_m.shape[0] == 0:
+        return True
+    labels, _ = components(points_m, 2.0 * distance_m)
+    own = blocking.points_m[blocking.labels == blocking.nearest]
+    # The field's point nearest to the blocking cluster's first point (the reduction moves
+    # points by at most its spacing): its cluster is the blocking one, uncut.
+    gap = points_m - own[0]
+    lab = labels[int(np.argmin(np.einsum("ij,ij->i", gap, gap)))]
+    c, s = field.meta[4], field.meta[5]
+    mine = points_m[labels == lab]
+    # Grid coordinates (turned to the goal's bearing, as in costtogo.excess_field).
+    u = np.abs(mine[:, 0] * c + mine[:, 1] * s)
+    v = np.abs(-mine[:, 0] * s + mine[:, 1] * c)
+    return float(max(u.max(), v.max())) < -field.meta[0] - distance_m
 
 
 def shifted_start(warm_mps: np.ndarray) -> Start:
