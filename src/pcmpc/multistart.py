@@ -51,11 +51,13 @@ detour of the seeded cylinder instances converged to the warm start's minimum), 
 full solve is the larger part of a step's time. So a detour first runs
 ``screen_iterations`` inner iterations at the first penalty (the solver's own settings,
 capped: ``PenaltySolver.solve(settings=...)``); it is dropped when that iterate is in the
-basin of a usable solved solution (``_in_solved_basin``): it has left its own first side
-for that solution's side, or it is within d of that solution's positions at every step
-(two solutions passing a cluster on different sides are about 2d apart there: measured on
-the seeded instances, the same minimum's iterates were within 0.5 m, different minima
-1.4 m and more apart). Otherwise its solve continues from the screened iterate.
+basin of a usable solved solution (``_in_solved_basin``): within d of that solution's
+positions at every step (two solutions passing a cluster on different sides are about 2d
+apart there: measured on the seeded instances, the same minimum's iterates were within
+0.5 m, different minima 1.4 m and more apart). Having left its own side for a solved
+solution's side is no such test: in cluttered closed loops such detours still ended in
+other, cheaper minima on that side (6 % on one random world). Otherwise its solve
+continues from the screened iterate.
 
 Start generation: only ``model_starts`` (the polylines as inputs) and the brake start's
 inputs depend on the model; ``detour_paths``, the sides and the selection are model-free
@@ -457,19 +459,17 @@ def side_of(positions_m: np.ndarray, blocking: Blocking) -> int:
     return 1 if lat > 0 else -1
 
 
-def _in_solved_basin(side: int, positions_m: np.ndarray, own_side: int, results: Sequence[SolveResult],
-                     sides: Sequence[int], paths: Sequence[np.ndarray | None], distance_m: float) -> bool:
-    """Whether a screened detour iterate (its side and predicted positions (N+1, 3)) is in
-    the basin of a usable solution already solved this step (module docstring,
-    "Screening"): it left its own first side own_side for that solution's side, or it is
-    within distance_m (d) of that solution's positions at every step."""
-    for r, s, P in zip(results, sides, paths):
+def _in_solved_basin(positions_m: np.ndarray, results: Sequence[SolveResult], paths: Sequence[np.ndarray | None],
+                     distance_m: float) -> bool:
+    """Whether a screened detour iterate (its predicted positions (N+1, 3)) is in the basin
+    of a usable solution already solved this step (module docstring, "Screening"): within
+    distance_m (d) of that solution's positions at every step."""
+    d2 = distance_m * distance_m
+    for r, P in zip(results, paths):
         if P is None or r.status is SolveStatus.NOT_FINITE or not math.isfinite(r.cost):
             continue
-        if side != own_side and side == s:
-            return True
         gap = positions_m[:, :2] - P[:, :2]
-        if float(np.einsum("ij,ij->i", gap, gap).max()) < distance_m * distance_m:
+        if float(np.einsum("ij,ij->i", gap, gap).max()) < d2:
             return True
     return False
 
@@ -578,9 +578,8 @@ class MultiStart:
                 pre = solver.solve(problem, warm_start=u0, time_budget_s=remaining, settings=screen)
                 spent[0] += pre.inner_iterations
                 spent[1] += pre.outer_iterations
-                side, P = side_of_inputs(pre.inputs_mps)
-                if P is not None and _in_solved_basin(side, P, start.sides[0], results, sides, paths,
-                                                      problem.distance_m):
+                finite = bool(np.all(np.isfinite(pre.inputs_mps)))
+                if finite and _in_solved_basin(problem.predict(pre.inputs_mps)[0], results, paths, problem.distance_m):
                     screened_out.append(start.sides)
                     return False
                 u0 = pre.inputs_mps
