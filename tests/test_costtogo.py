@@ -114,9 +114,33 @@ def test_controller_adds_it_only_where_a_detour_is_in_reach():
     assert with_cost_to_go(prob, wall, ctg) is prob
 
 
+def test_long_detour_around_a_cluster_seen_whole_is_added():
+    # The vehicle inside a U-shaped pocket (bottom 1.2 m ahead, arms 1.6 m to the sides
+    # from 0.3 m behind it), the goal 5 m ahead: the way out and around is ~4 m longer
+    # than the straight line, beyond the horizon's reach (~2.1 m from rest), but the whole
+    # pocket lies inside the field's grid (half-width ~3.3 m): long_detours adds the term,
+    # the previous rule did not. The 20 m wall of the test above still gets none.
+    cfg = ControllerConfig()
+    s = np.arange(-1.6, 1.6 + 1e-9, 0.02)
+    a = np.arange(-0.3, 1.2, 0.02)
+    pocket = np.r_[np.c_[np.full_like(s, 1.2), s], np.c_[a, np.full_like(a, 1.6)], np.c_[a, np.full_like(a, -1.6)]]
+    prob = Problem.build(cfg, [0.0, 0, 0], [5, 0, 0, 0, 0, 0], pocket)
+    added = with_cost_to_go(prob, pocket, CostToGoConfig())
+    assert added is not prob
+    field = added.terminal
+    from pcmpc.multistart import _reach_m
+
+    assert terminal_excess(field.excess, field.meta, 0.0, 0.0)[0] > _reach_m(prob)
+    assert with_cost_to_go(prob, pocket, CostToGoConfig(long_detours=False)) is prob
+    y = np.linspace(-10.0, 10.0, 2001)
+    wall = np.c_[np.full_like(y, 1.5), y]
+    prob = Problem.build(cfg, [0.0, 0, 0], [3, 0, 0, 0, 0, 0], wall)
+    assert with_cost_to_go(prob, wall, CostToGoConfig(long_detours=True)) is prob
+
+
 @pytest.mark.parametrize(
     "field, value",
-    [("enabled", 1), ("weight", -1.0), ("cell_m", 0.0), ("margin_m", -0.1)],
+    [("enabled", 1), ("weight", -1.0), ("cell_m", 0.0), ("margin_m", -0.1), ("long_detours", "yes")],
 )
 def test_config_is_validated(field, value):
     with pytest.raises(ValueError, match=f"cost_to_go.{field}"):
