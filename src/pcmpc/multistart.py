@@ -78,12 +78,11 @@ from typing import Callable, Sequence
 import numba as nb
 import numpy as np
 
-from .config import CostToGoConfig, MultiStartConfig
+from .config import CostToGoConfig, MultiStartConfig, SolverConfig
 from .costtogo import excess_field, terminal_excess
 from . import ground_starts
 from .hashgrid import components
 from .problem import Problem
-from .config import SolverConfig
 from .solver import PenaltySolver, SolveResult, SolveStatus, Solver
 
 __all__ = [
