@@ -51,13 +51,13 @@ detour of the seeded cylinder instances converged to the warm start's minimum), 
 full solve is the larger part of a step's time. So a detour first runs
 ``screen_iterations`` inner iterations at the first penalty (the solver's own settings,
 capped: ``PenaltySolver.solve(settings=...)``); it is dropped when that iterate is in the
-basin of a usable solved solution (``_in_solved_basin``): within d of that solution's
-positions at every step (two solutions passing a cluster on different sides are about 2d
-apart there: measured on the seeded instances, the same minimum's iterates were within
-0.5 m, different minima 1.4 m and more apart). Having left its own side for a solved
-solution's side is no such test: in cluttered closed loops such detours still ended in
-other, cheaper minima on that side (6 % on one random world). Otherwise its solve
-continues from the screened iterate.
+basin of a usable solved solution (``_in_solved_basin``): within ``SCREEN_RADIUS_M``
+(0.1 m) of that solution's positions at every step. Looser tests lost minima: within d at
+every step dropped a distinct minimum 0.1-0.2 m away (0.3 % cheaper; the chosen solution
+then depended on the frame's yaw), and "it left its own side for a solved solution's
+side" dropped detours that ended in other, cheaper minima on that side in cluttered
+closed loops (6 % on one random world). Otherwise its solve continues from the screened
+iterate.
 
 Start generation: only ``model_starts`` (the polylines as inputs) and the brake start's
 inputs depend on the model; ``detour_paths``, the sides and the selection are model-free
@@ -111,6 +111,12 @@ EDGE_MARGIN_FRACTION = 0.1
 MAX_DETOUR_BEARING_RAD = 0.5 * math.pi
 #: blocking clusters chained per detour (2: left / right of the nearest, then of the next)
 DETOUR_DEPTH = 2
+#: a screened detour iterate within this distance (m) of a solved solution at every step is
+#: taken for that solution (dropped): after 8 iterations the detours that slid back were
+#: within it on 14 of the 20 seeded cylinders and on most walls, while two distinct minima
+#: 0.3 % apart in cost (tests/test_controller.py's yawed ring) were 0.1-0.2 m apart; d
+#: (0.71 m) dropped such a minimum and made the chosen one depend on the frame's yaw
+SCREEN_RADIUS_M = 0.1
 #: clouds with more points than this give the cost-to-go field the problem's reduced cloud
 FIELD_MAX_POINTS = 4096
 
@@ -462,7 +468,7 @@ def _in_solved_basin(positions_m: np.ndarray, results: Sequence[SolveResult], pa
                      distance_m: float) -> bool:
     """Whether a screened detour iterate (its predicted positions (N+1, 3)) is in the basin
     of a usable solution already solved this step (module docstring, "Screening"): within
-    distance_m (d) of that solution's positions at every step."""
+    distance_m of that solution's positions at every step."""
     d2 = distance_m * distance_m
     for r, P in zip(results, paths):
         if P is None or r.status is SolveStatus.NOT_FINITE or not math.isfinite(r.cost):
@@ -578,7 +584,7 @@ class MultiStart:
                 spent[0] += pre.inner_iterations
                 spent[1] += pre.outer_iterations
                 finite = bool(np.all(np.isfinite(pre.inputs_mps)))
-                if finite and _in_solved_basin(problem.predict(pre.inputs_mps)[0], results, paths, problem.distance_m):
+                if finite and _in_solved_basin(problem.predict(pre.inputs_mps)[0], results, paths, SCREEN_RADIUS_M):
                     screened_out.append(start.sides)
                     return False
                 u0 = pre.inputs_mps
