@@ -515,9 +515,13 @@ class MultiStart:
     def _screen_settings(self, solver: Solver, problem: Problem) -> SolverConfig | None:
         """The screening solve's settings for this solver (its own, capped to the first
         penalty and screen_iterations inner iterations), None when there is no screening:
-        off, a ground model (not measured there), or a solver without per-call settings."""
+        off, a ground model (not measured there), or a solver without per-call settings
+        (not a PenaltySolver, or its solve replaced)."""
         k = self.config.screen_iterations
-        if k <= 0 or problem.config.model.is_ground or not isinstance(solver, PenaltySolver):
+        # Only PenaltySolver's own solve takes per-call settings (not one wrapped or
+        # replaced on the instance, e.g. by a test double).
+        own = isinstance(solver, PenaltySolver) and "solve" not in vars(solver) and type(solver).solve is PenaltySolver.solve
+        if k <= 0 or problem.config.model.is_ground or not own:
             return None
         base = solver.settings
         if self._screen_key is not base:
