@@ -547,11 +547,17 @@ class MultiStartConfig:
       than the one chosen at the last step wins only if its cost is lower than the best
       of the previous side by more than this fraction of it (dimensionless, in [0, 1)).
       Default 0.05: see docs/design.md ("Multi-start", hysteresis) for how it was derived.
+    screen_iterations: a detour start first runs this many inner iterations (the first
+      penalty only); when its iterate has left the detour's side for the side of a solution
+      already solved this step, it is dropped (it slides into that solution's basin), else
+      its solve continues from there (>= 0; 0: every detour runs its full solve). Omni
+      only. Default 8: see docs/design.md ("Multi-start", screening).
     """
 
     enabled: bool = True
     max_starts: int = 4
     hysteresis_relative: float = 0.05
+    screen_iterations: int = 8
 
     def __post_init__(self) -> None:
         o = "multistart"
@@ -563,6 +569,7 @@ class MultiStartConfig:
         if h >= 1.0:
             raise ValueError(f"multistart.hysteresis_relative must be in [0, 1), got {self.hysteresis_relative!r}")
         object.__setattr__(self, "hysteresis_relative", h)
+        object.__setattr__(self, "screen_iterations", _int_at_least(o, "screen_iterations", self.screen_iterations, 0))
 
 
 @dataclass(frozen=True)
@@ -576,6 +583,12 @@ class CostToGoConfig:
     weight: w, cost per m^2 of excess (>= 0). cell_m: the grid's cell (m, > 0).
     margin_m: the grid reaches this far beyond the horizon's reach plus d (m, >= 0).
 
+    long_detours: also add it when the way around is longer than the horizon's reach, if
+      the blocking cluster lies inside the grid (seen whole: a concave cluster in front of
+      the goal); false: never beyond the reach (the previous rule). A blocking cluster that
+      reaches the grid's border with a way around beyond the reach (paper scenario B's
+      wall) never gets it: the vehicle stops.
+
     diff_drive only (pcmpc.ground_terminal): ground_excess: the excess field for the body
     origin too (with enabled). heading_weight: w_h (>= 0, 0: off), the terminal cost
     w_h sin^2((theta_N - phi) / 2) of ending the horizon facing away from the waypoint
@@ -588,6 +601,7 @@ class CostToGoConfig:
     margin_m: float = 0.5
     ground_excess: bool = False
     heading_weight: float = 0.0
+    long_detours: bool = True
 
     def __post_init__(self) -> None:
         o = "cost_to_go"
@@ -601,6 +615,9 @@ class CostToGoConfig:
             raise ValueError(f"cost_to_go.ground_excess must be true or false, got {self.ground_excess!r}")
         object.__setattr__(self, "ground_excess", bool(self.ground_excess))
         object.__setattr__(self, "heading_weight", _positive(o, "heading_weight", self.heading_weight, allow_zero=True))
+        if not isinstance(self.long_detours, (bool, np.bool_)):
+            raise ValueError(f"cost_to_go.long_detours must be true or false, got {self.long_detours!r}")
+        object.__setattr__(self, "long_detours", bool(self.long_detours))
 
 
 @dataclass(frozen=True)

@@ -45,6 +45,20 @@ relative threshold ``multistart.hysteresis_relative`` than the best candidate of
 previous side (and no worse in rank); otherwise the previous side is kept. The remembered
 side is forgotten when nothing blocks the way to the goal.
 
+**Screening** (``multistart.screen_iterations``, omni with a PenaltySolver). Most detour
+starts slide back into the basin of a solution already solved this step (at N = 20 every
+detour of the seeded cylinder instances converged to the warm start's minimum), and their
+full solve is the larger part of a step's time. So a detour first runs
+``screen_iterations`` inner iterations at the first penalty (the solver's own settings,
+capped: ``PenaltySolver.solve(settings=...)``); it is dropped when that iterate is in the
+basin of a usable solved solution (``_in_solved_basin``): within ``SCREEN_RADIUS_M``
+(0.1 m) of that solution's positions at every step. Looser tests lost minima: within d at
+every step dropped a distinct minimum 0.1-0.2 m away (0.3 % cheaper; the chosen solution
+then depended on the frame's yaw), and "it left its own side for a solved solution's
+side" dropped detours that ended in other, cheaper minima on that side in cluttered
+closed loops (6 % on one random world). Otherwise its solve continues from the screened
+iterate.
+
 Start generation: only ``model_starts`` (the polylines as inputs) and the brake start's
 inputs depend on the model; ``detour_paths``, the sides and the selection are model-free
 geometry. Omni: ``detour_starts``, velocity vectors along the polyline (N, 3), m/s, local
@@ -64,12 +78,12 @@ from typing import Callable, Sequence
 import numba as nb
 import numpy as np
 
-from .config import CostToGoConfig, MultiStartConfig
+from .config import CostToGoConfig, MultiStartConfig, SolverConfig
 from .costtogo import excess_field, terminal_excess
 from . import ground_starts
 from .hashgrid import components
 from .problem import Problem
-from .solver import SolveResult, SolveStatus, Solver
+from .solver import PenaltySolver, SolveResult, SolveStatus, Solver
 
 __all__ = [
     "Start",
@@ -97,6 +111,12 @@ EDGE_MARGIN_FRACTION = 0.1
 MAX_DETOUR_BEARING_RAD = 0.5 * math.pi
 #: blocking clusters chained per detour (2: left / right of the nearest, then of the next)
 DETOUR_DEPTH = 2
+#: a screened detour iterate within this distance (m) of a solved solution at every step is
+#: taken for that solution (dropped): after 8 iterations the detours that slid back were
+#: within it on 14 of the 20 seeded cylinders and on most walls, while two distinct minima
+#: 0.3 % apart in cost (tests/test_controller.py's yawed ring) were 0.1-0.2 m apart; d
+#: (0.71 m) dropped such a minimum and made the chosen one depend on the frame's yaw
+SCREEN_RADIUS_M = 0.1
 #: clouds with more points than this give the cost-to-go field the problem's reduced cloud
 FIELD_MAX_POINTS = 4096
 
@@ -140,7 +160,9 @@ class Blocking:
 class MultiStartReport:
     """What the last multi-start step did: kinds (one per solved start, in order), sides
     (side_of each solution), costs, the index of the chosen one, whether the hysteresis
-    kept the previous side against a cheaper candidate, solve_time_s for all starts (s)."""
+    kept the previous side against a cheaper candidate, solve_time_s for all starts (s),
+    and screened_out: the side chains of the detour starts dropped by the screening (module
+    docstring, "Screening"), not among the solved ones."""
 
     kinds: tuple[str, ...]
     sides: tuple[int, ...]
@@ -148,6 +170,7 @@ class MultiStartReport:
     chosen: int
     held_by_hysteresis: bool
     solve_time_s: float
+    screened_out: tuple[tuple[int, ...], ...] = ()
 
 
 @nb.njit(cache=True, nogil=True)
@@ -311,14 +334,38 @@ def with_cost_to_go(problem: Problem, points_m: np.ndarray, config: CostToGoConf
         near = np.abs(pts).max(axis=1) <= half + problem.distance_m if pts.shape[0] else np.zeros(0, dtype=bool)
         pts = np.ascontiguousarray(pts[near])
     reach = _reach_m(problem)
-    field = excess_field(pts, blocking.goal_m, problem.distance_m if distance_m is None else float(distance_m),
-                         half, config.cell_m, config.weight)
-    if terminal_excess(field.excess, field.meta, 0.0, 0.0)[0] > reach:
-        # The way around is longer than the horizon can fly: it leads beyond what the
-        # grid shows (where the field assumes free space), e.g. along a 20 m wall (paper
-        # scenario B), and would make the vehicle slide along it instead of stopping.
+    dist = problem.distance_m if distance_m is None else float(distance_m)
+    field = excess_field(pts, blocking.goal_m, dist, half, config.cell_m, config.weight)
+    if terminal_excess(field.excess, field.meta, 0.0, 0.0)[0] > reach and not (
+            config.long_detours and _blocking_inside_grid(pts, blocking, field, dist)):
+        # The way around is longer than the horizon can fly and the blocking cluster
+        # reaches the grid's border: the way leads through what the grid does not show
+        # (where the field assumes free space), e.g. along a 20 m wall (paper scenario B),
+        # and would make the vehicle slide along it instead of stopping. A cluster inside
+        # the grid (a concave one in front of the goal) is seen whole: its way around is
+        # real, whatever its length.
         return problem
     return dataclasses.replace(problem, terminal=field)
+
+
+def _blocking_inside_grid(points_m: np.ndarray, blocking: Blocking, field, distance_m: float) -> bool:
+    """Whether the nearest blocking cluster, taken on the field's points (P, 2) (the culled
+    cloud cuts clusters at the horizon's reach), keeps d from the field grid's border (its
+    discs stay inside the grid, so the march sees the whole way around it)."""
+    if points_m.shape[0] == 0:
+        return True
+    labels, _ = components(points_m, 2.0 * distance_m)
+    own = blocking.points_m[blocking.labels == blocking.nearest]
+    # The field's point nearest to the blocking cluster's first point (the reduction moves
+    # points by at most its spacing): its cluster is the blocking one, uncut.
+    gap = points_m - own[0]
+    lab = labels[int(np.argmin(np.einsum("ij,ij->i", gap, gap)))]
+    c, s = field.meta[4], field.meta[5]
+    mine = points_m[labels == lab]
+    # Grid coordinates (turned to the goal's bearing, as in costtogo.excess_field).
+    u = np.abs(mine[:, 0] * c + mine[:, 1] * s)
+    v = np.abs(-mine[:, 0] * s + mine[:, 1] * c)
+    return float(max(u.max(), v.max())) < -field.meta[0] - distance_m
 
 
 def shifted_start(warm_mps: np.ndarray) -> Start:
@@ -420,6 +467,21 @@ def side_of(positions_m: np.ndarray, blocking: Blocking) -> int:
     return 1 if lat > 0 else -1
 
 
+def _in_solved_basin(positions_m: np.ndarray, results: Sequence[SolveResult], paths: Sequence[np.ndarray | None],
+                     distance_m: float) -> bool:
+    """Whether a screened detour iterate (its predicted positions (N+1, 3)) is in the basin
+    of a usable solution already solved this step (module docstring, "Screening"): within
+    distance_m of that solution's positions at every step."""
+    d2 = distance_m * distance_m
+    for r, P in zip(results, paths):
+        if P is None or r.status is SolveStatus.NOT_FINITE or not math.isfinite(r.cost):
+            continue
+        gap = positions_m[:, :2] - P[:, :2]
+        if float(np.einsum("ij,ij->i", gap, gap).max()) < d2:
+            return True
+    return False
+
+
 def _warm_up() -> None:
     """Load (or compile) the kernels now, so that the first control step meets its deadline."""
     pts = np.array([[1.0, 0.0], [1.0, 0.1]])
@@ -444,12 +506,32 @@ class MultiStart:
             raise ValueError(f"config must be a MultiStartConfig, got {type(config).__name__}")
         self.config = config
         self.last_report: MultiStartReport | None = None
+        self._screen_key: SolverConfig | None = None
+        self._screen_cfg: SolverConfig | None = None
         self.reset()
         _warm_up()
 
     def reset(self) -> None:
         """Forget the side chosen at the last step."""
         self._side = 0
+
+    def _screen_settings(self, solver: Solver, problem: Problem) -> SolverConfig | None:
+        """The screening solve's settings for this solver (its own, capped to the first
+        penalty and screen_iterations inner iterations), None when there is no screening:
+        off, a ground model (not measured there), or a solver without per-call settings
+        (not a PenaltySolver, or its solve replaced)."""
+        k = self.config.screen_iterations
+        # Only PenaltySolver's own solve takes per-call settings (not one wrapped or
+        # replaced on the instance, e.g. by a test double).
+        own = isinstance(solver, PenaltySolver) and "solve" not in vars(solver) and type(solver).solve is PenaltySolver.solve
+        if k <= 0 or problem.config.model.is_ground or not own:
+            return None
+        base = solver.settings
+        if self._screen_key is not base:
+            self._screen_key = base
+            self._screen_cfg = dataclasses.replace(base, max_outer_iterations=1,
+                                                   max_inner_iterations=min(k, base.max_inner_iterations))
+        return self._screen_cfg
 
     @property
     def side(self) -> int:
@@ -488,14 +570,39 @@ class MultiStart:
         results: list[SolveResult] = []
         sides: list[int] = []
         keys: list[Sequence[float]] = []
+        screen = self._screen_settings(solver, problem) if blocking.blocked else None
+        screened_out: list[tuple[int, ...]] = []
+        spent = [0, 0]  # inner, outer iterations of the dropped screening solves
 
-        def run(start: Start) -> None:
+        paths: list[np.ndarray | None] = []  # predicted positions (N+1, 3) of each result
+
+        def side_of_inputs(u: np.ndarray) -> tuple[int, np.ndarray | None]:
+            if not bool(np.all(np.isfinite(u))):
+                return 0, None
+            P = problem.predict(u)[0]
+            return side_of(P, blocking), P
+
+        def run(start: Start) -> bool:
+            """Solve from start; False when the screening dropped it."""
             remaining = None if budget is None else budget - (time.perf_counter() - t0)
-            res = solver.solve(problem, warm_start=start.inputs_mps, time_budget_s=remaining)
+            u0 = start.inputs_mps
+            if screen is not None and start.kind == "detour" and start.sides:
+                pre = solver.solve(problem, warm_start=u0, time_budget_s=remaining, settings=screen)
+                spent[0] += pre.inner_iterations
+                spent[1] += pre.outer_iterations
+                finite = bool(np.all(np.isfinite(pre.inputs_mps)))
+                if finite and _in_solved_basin(problem.predict(pre.inputs_mps)[0], results, paths, SCREEN_RADIUS_M):
+                    screened_out.append(start.sides)
+                    return False
+                u0 = pre.inputs_mps
+                remaining = None if budget is None else budget - (time.perf_counter() - t0)
+            res = solver.solve(problem, warm_start=u0, time_budget_s=remaining)
             results.append(res)
-            finite = bool(np.all(np.isfinite(res.inputs_mps)))
-            sides.append(side_of(problem.predict(res.inputs_mps)[0], blocking) if finite else 0)
+            side, P = side_of_inputs(res.inputs_mps)
+            sides.append(side)
+            paths.append(P)
             keys.append(rank(res))
+            return True
 
         run(starts[0])
         detours = [
@@ -515,20 +622,21 @@ class MultiStart:
         for st in pending[: cfg.max_starts - 1]:
             if budget is not None and time.perf_counter() - t0 >= budget:
                 break
-            starts.append(st)
-            run(st)
+            if run(st):
+                starts.append(st)
         chosen, held = self._select(results, sides, keys, ranks_better)
         if blocking.blocked and sides[chosen] != 0:
             self._side = sides[chosen]
         elapsed = time.perf_counter() - t0
         self.last_report = MultiStartReport(
             tuple(s.kind for s in starts), tuple(sides), tuple(r.cost for r in results), chosen, held, elapsed,
+            tuple(screened_out),
         )
         best = results[chosen]
         return SolveResult(
             inputs_mps=best.inputs_mps, status=best.status,
-            inner_iterations=sum(r.inner_iterations for r in results),
-            outer_iterations=sum(r.outer_iterations for r in results),
+            inner_iterations=spent[0] + sum(r.inner_iterations for r in results),
+            outer_iterations=spent[1] + sum(r.outer_iterations for r in results),
             solve_time_s=elapsed, cost=best.cost, max_violation_m=best.max_violation_m,
             fixed_point_residual=best.fixed_point_residual, penalty=best.penalty,
         )
