@@ -674,7 +674,8 @@ class BackupController:
         np.clip(u_h[0], lo, hi, out=u_h[0])
         v_h = self._violations(problem, u_h, observed, young)
         tol = self.config.solver.constraint_tolerance_m
-        axes = ", ".join("xyz"[i] for i in np.flatnonzero(held))
+        names = ("x", "y", "z") if self._model.inputs_are_vectors else ("v", "w", "third input")
+        axes = ", ".join(names[i] for i in np.flatnonzero(held))
         if _ranks_better(excess_sums(v_h, tol), theirs):
             return self._command(problem, result, u_h, CommandStatus.RECOVERY, R, cloud_size,
                                  f"{reason}; a reversal on {axes} held (recovery_reversal_dwell_s)",
