@@ -368,3 +368,33 @@ def test_recovery_reverses_once_then_holds_the_second_reversal(monkeypatch):
 def test_reversal_dwell_is_validated():
     with pytest.raises(ValueError, match="recovery_reversal_dwell_s"):
         SafetyConfig(recovery_reversal_dwell_s=-0.1)
+
+
+def test_kept_recovery_plan_stays_in_the_box_when_the_body_yaws(monkeypatch):
+    """The kept plan was sent in the last step's frame; with the body yawed by 45 degrees
+    since, the box corner it flew ((-1, -1) or the like) is (-1.41, 0) in the new frame.
+    The command must still be inside the input box (the 10^6 fuzzed calls found ~0.4 %
+    out-of-box commands of exactly this kind before the plan was clipped)."""
+    cfg = ControllerConfig(solver=SolverConfig(time_budget_s=1.0), multistart={"enabled": False})
+    ctrl = BackupController(cfg)
+    ang = np.linspace(0, 2 * np.pi, 40, endpoint=False)
+    person = np.column_stack([0.15 * np.cos(ang), 0.6 + 0.15 * np.sin(ang)])
+    first = ctrl.step([0, 0, 0], [0, 0, 0], person)
+    assert first.status is CommandStatus.RECOVERY and np.abs(first.inputs_mps[0, :2]).min() > 0.9  # a corner
+    yaw = math.pi / 4
+    R = np.array([[math.cos(yaw), -math.sin(yaw)], [math.sin(yaw), math.cos(yaw)]])
+    real = ctrl._solver.solve
+    warm_local = np.vstack([first.inputs_mps[1:], first.inputs_mps[-1:]])
+    warm_local[:, :2] = warm_local[:, :2] @ R  # the shifted plan in the yawed frame (R^T u per row)
+    reversed_plan = -warm_local  # opposite on every axis: a reversal, no better by symmetry
+
+    def answer(problem, warm_start=None, time_budget_s=None):
+        res = real(problem, warm_start=warm_start, time_budget_s=time_budget_s)
+        return dataclasses.replace(res, inputs_mps=np.clip(reversed_plan, -1.0, 1.0), status=SolveStatus.INFEASIBLE)
+
+    monkeypatch.setattr(ctrl._solver, "solve", answer)
+    p1 = first.predicted_positions_m[1]
+    second = ctrl.step(first.predicted_velocities_mps[1], -p1, person - p1[:2], yaw_rad=yaw)
+    lo, hi = cfg.limits.lower, cfg.limits.upper
+    assert np.all(second.velocity_local_mps >= lo - 1e-9) and np.all(second.velocity_local_mps <= hi + 1e-9)
+    assert np.all(second.inputs_mps >= lo - 1e-9) and np.all(second.inputs_mps <= hi + 1e-9)

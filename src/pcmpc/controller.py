@@ -703,6 +703,11 @@ class BackupController:
         plan then buys no smoothness and costs clearance."""
         if continuation is None or self._last_status is not CommandStatus.RECOVERY:
             return None
+        # The plan was sent in the last step's frame: turned into this one (a yawed body),
+        # a corner of the box leaves it (|u| up to sqrt(2) on one axis). Sent as it is, that
+        # was an out-of-box command (the 10^6 fuzzed calls, bench/fuzz.py).
+        lo, hi = problem.input_box()
+        continuation = np.clip(continuation, lo, hi)
         if not reverses(u[0], continuation[0]):
             return None
         safety = self.config.safety
