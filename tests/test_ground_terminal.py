@@ -19,7 +19,7 @@ from pcmpc import BackupController, Waypoint, load_config
 from pcmpc.config import CostToGoConfig, MultiStartConfig
 from pcmpc.controller import _ranks_better
 from pcmpc.costtogo import excess_field, terminal_excess
-from pcmpc.ground_terminal import FADE_RADIUS_M, half_width_m, heading_term, with_ground_terminal
+from pcmpc.ground_terminal import FADE_RADIUS_M, heading_term, with_ground_terminal
 from pcmpc.kernel_data import NO_MULTIPLIERS, GroundNewtonWork, GroundRollout, NeighbourLists, Penalty
 from pcmpc.multistart import MultiStart
 from pcmpc.problem import Problem
@@ -171,7 +171,7 @@ def test_heading_term_only_where_nothing_blocks_the_way():
 
 def test_ground_excess_uses_the_body_half_width():
     cfg = ground_config("diff_drive", "polygon")
-    assert half_width_m(cfg.footprint) == pytest.approx(0.215)
+    assert cfg.footprint.half_width_m == pytest.approx(0.215)
     wall = _wall_points([1.0, -0.8], [1.0, 0.8], 0.03)
     prob = Problem.build(cfg, [0, 0, 0], [3.0, 0, 0, 0, 0, 0], wall, channels=[0, 0])
     out = with_ground_terminal(prob, wall, CostToGoConfig(ground_excess=True))

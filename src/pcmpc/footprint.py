@@ -268,6 +268,18 @@ class FootprintConfig:
             raise ValueError(f"footprint.vertices_m encloses no area, got {[list(p) for p in verts]}")
 
     @functools.cached_property
+    def half_width_m(self) -> float:
+        """The distance (m) from the body origin to the footprint's boundary at its nearest:
+        the circle's radius, or the polygon's nearest edge (0.215 m for the Jackal)."""
+        if self.kind is FootprintKind.CIRCLE:
+            return float(self.radius_m)
+        v = np.asarray(self.vertices_m, dtype=float)
+        a, b = v, np.roll(v, -1, axis=0)
+        ab = b - a
+        t = np.clip(-(a * ab).sum(axis=1) / np.maximum((ab * ab).sum(axis=1), 1e-300), 0.0, 1.0)
+        return float(np.hypot(*(a + t[:, None] * ab).T).min())
+
+    @functools.cached_property
     def covering(self) -> Covering:
         """The covering circles (built once per config; do not modify the arrays)."""
         if self.kind is FootprintKind.CIRCLE:

@@ -45,27 +45,14 @@ import math
 import numpy as np
 
 from .config import CostToGoConfig, ModelKind
-from .footprint import FootprintConfig, FootprintKind
 from .multistart import blocking_clusters, with_cost_to_go
 from .problem import Problem
 
-__all__ = ["FADE_RADIUS_M", "half_width_m", "heading_term", "with_ground_terminal"]
+__all__ = ["FADE_RADIUS_M", "heading_term", "with_ground_terminal"]
 
 #: within this distance of the waypoint the heading term's weight fades as (r / R)^2 (m):
 #: the body's length (0.5 m for the Jackal), inside which the bearing swings as it passes
 FADE_RADIUS_M = 0.5
-
-
-def half_width_m(footprint: FootprintConfig) -> float:
-    """The distance (m) from the body origin to the footprint's boundary at its nearest:
-    the circle's radius, or the polygon's nearest edge (0.215 m for the Jackal)."""
-    if footprint.kind is FootprintKind.CIRCLE:
-        return float(footprint.radius_m)
-    v = np.asarray(footprint.vertices_m, dtype=float)
-    a, b = v, np.roll(v, -1, axis=0)
-    ab = b - a
-    t = np.clip(-(a * ab).sum(axis=1) / np.maximum((ab * ab).sum(axis=1), 1e-300), 0.0, 1.0)
-    return float(np.hypot(*(a + t[:, None] * ab).T).min())
 
 
 def heading_term(problem: Problem, weight: float) -> np.ndarray:
@@ -87,7 +74,7 @@ def with_ground_terminal(problem: Problem, points_m: np.ndarray, config: CostToG
     if problem.config.model.kind is not ModelKind.DIFF_DRIVE:
         return problem
     if config.enabled and config.ground_excess:
-        problem = with_cost_to_go(problem, points_m, config, distance_m=problem.distance_m + half_width_m(problem.config.footprint))
+        problem = with_cost_to_go(problem, points_m, config, distance_m=problem.distance_m + problem.config.footprint.half_width_m)
     if config.heading_weight > 0.0 and not blocking_clusters(problem).blocked:
         problem = dataclasses.replace(problem, terminal_heading=heading_term(problem, config.heading_weight))
     return problem

@@ -32,7 +32,6 @@ from importlib import resources
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
-import numpy as np
 
 from ...config import ControllerConfig, load_config
 from .barn import BARN_GOAL_M, BARN_GOAL_RADIUS_M, BARN_START_M, BARN_START_YAW_RAD, BARN_TIME_LIMIT_S
@@ -274,20 +273,6 @@ def _controller_config(spec: BatchSpec):
     return cfg, label
 
 
-def _half_width_m(footprint) -> float:
-    """The distance (m) from the body origin to the footprint's boundary, at its nearest:
-    the circle's radius, or the polygon's nearest edge (0.215 m for the Jackal)."""
-    from ...footprint import FootprintKind
-
-    if footprint.kind is FootprintKind.CIRCLE:
-        return float(footprint.radius_m)
-    v = np.asarray(footprint.vertices_m, dtype=float)
-    a, b = v, np.roll(v, -1, axis=0)
-    ab = b - a
-    t = np.clip(-(a * ab).sum(axis=1) / np.maximum((ab * ab).sum(axis=1), 1e-300), 0.0, 1.0)
-    return float(np.hypot(*(a + t[:, None] * ab).T).min())
-
-
 def plan_runs(spec: BatchSpec) -> tuple[list[RunSpec], list[WorldSet]]:
     """Resolve the world sets and pairs into the ordered list of RunSpecs (the parent's work,
     no simulation)."""
@@ -302,12 +287,12 @@ def plan_runs(spec: BatchSpec) -> tuple[list[RunSpec], list[WorldSet]]:
     planner_dict = None
     if spec.planner == "gap":
         # The planner plans for the body centre: block what the centre keeps clear of when
-        # it passes sideways, d_s plus the footprint's half-width (_half_width_m). With d_s
+        # it passes sideways, d_s plus the footprint's half-width (FootprintConfig.half_width_m). With d_s
         # alone a footprint configuration (jackal: d_s = 0.08 m of clearance around the
         # body) is routed into gaps 0.16 m wide; with the covering radius (0.25 m) the
         # planner's free space is no longer a superset of the solver's and BARN's 0.37 m
         # passages lose their route (439 no-route steps on the 30 worlds, against 13).
-        opts = {"inflation_m": d_s + _half_width_m(cfg.footprint), "cruise_speed_mps": 0.8, "goal_radius_m": 1.0}
+        opts = {"inflation_m": d_s + cfg.footprint.half_width_m, "cruise_speed_mps": 0.8, "goal_radius_m": 1.0}
         opts.update(dict(spec.planner_options))
         planner_dict = dataclasses.asdict(PlannerConfig(**opts))
     baselines = {c: _baseline_dict(c, spec.baseline_options.get(c, {})) for c in spec.controllers
