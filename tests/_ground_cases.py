@@ -73,3 +73,26 @@ def make_case(config: ControllerConfig, seed: int) -> Problem:
         if prob.max_violation_m(brake, cloud, config.safety.distance_m + 0.02) == 0.0:
             return prob
     raise RuntimeError(f"no feasible case for seed {seed}")  # pragma: no cover
+
+
+def closed_loop(cfg: ControllerConfig, cloud_world: np.ndarray, goal, vref, steps: int):
+    """The controller on its own model as the plant (MotionModel.propagate over T_s), the
+    cloud static in the world: positions (steps, 2) and yaws (steps,). Every command's
+    predicted violation must be within the solver's tolerance."""
+    from pcmpc import BackupController, Waypoint
+
+    ctrl = BackupController(cfg)
+    model = ctrl.model
+    pos, yaw, ch, vel = np.zeros(3), 0.0, np.zeros(2), np.zeros(3)
+    out, yaws = [], []
+    for _ in range(steps):
+        c, s = math.cos(yaw), math.sin(yaw)
+        local = (cloud_world - pos[:2]) @ np.array([[c, -s], [s, c]])
+        cmd = ctrl.step(vel, Waypoint(np.asarray(goal, float), np.asarray(vref, float)), local, position_m=pos,
+                        yaw_rad=yaw, yaw_rate_radps=ch[1])
+        assert cmd.predicted_violation_m <= cfg.solver.constraint_tolerance_m
+        nxt = model.propagate(vel, yaw, ch, cmd.inputs_mps[0], cfg.model.sample_time_s)
+        pos, yaw, ch, vel = pos + nxt.offset_m, nxt.yaw_rad, nxt.channels, nxt.velocity_mps
+        out.append(pos[:2].copy())
+        yaws.append(yaw)
+    return np.array(out), np.array(yaws)

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from _ground_cases import _wall_points, ground_config, make_case
+from _ground_cases import _wall_points, closed_loop, ground_config, make_case
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -99,25 +99,6 @@ def test_turn_start_leaves_the_rest_point_of_a_goal_beside():
     assert multi.inputs_mps[0, 1] > 0.3  # it turns toward the goal from the first input
 
 
-def _closed_loop(cfg, cloud_world, goal, vref, steps):
-    """The controller on its own model as the plant (MotionModel.propagate over T_s): the
-    positions (steps, 2)."""
-    ctrl = BackupController(cfg)
-    model = ctrl.model
-    pos, yaw, ch, vel = np.zeros(3), 0.0, np.zeros(2), np.zeros(3)
-    out = []
-    for _ in range(steps):
-        c, s = math.cos(yaw), math.sin(yaw)
-        local = (cloud_world - pos[:2]) @ np.array([[c, -s], [s, c]])
-        cmd = ctrl.step(vel, Waypoint(np.asarray(goal, float), np.asarray(vref, float)), local, position_m=pos,
-                        yaw_rad=yaw, yaw_rate_radps=ch[1])
-        assert cmd.predicted_violation_m <= cfg.solver.constraint_tolerance_m
-        nxt = model.propagate(vel, yaw, ch, cmd.inputs_mps[0], cfg.model.sample_time_s)
-        pos, yaw, ch, vel = pos + nxt.offset_m, nxt.yaw_rad, nxt.channels, nxt.velocity_mps
-        out.append(pos[:2].copy())
-    return np.array(out)
-
-
 def test_multistart_turns_away_from_a_symmetric_wall_where_the_single_start_stops():
     # A 1.4 m wall across the way, mirror-symmetric about the line to the goal: the
     # single start brakes to a stop in front of it and stays on the axis (no lateral
@@ -129,8 +110,8 @@ def test_multistart_turns_away_from_a_symmetric_wall_where_the_single_start_stop
     # only, the single start leaves the axis here too once the speed's lower bound is
     # active, so the symmetric saddle is shown with the symmetric box.
     wall = _wall_points([1.5, -0.7], [1.5, 0.7], 0.03)
-    single = _closed_loop(_jackal(False, -0.5), wall, [5, 0, 0], [0.8, 0, 0], 40)
-    multi = _closed_loop(_jackal(True, -0.5), wall, [5, 0, 0], [0.8, 0, 0], 40)
+    single, _ = closed_loop(_jackal(False, -0.5), wall, [5, 0, 0], [0.8, 0, 0], 40)
+    multi, _ = closed_loop(_jackal(True, -0.5), wall, [5, 0, 0], [0.8, 0, 0], 40)
     assert np.abs(single[:, 1]).max() < 1e-6
     assert single[-1, 0] == pytest.approx(single[-10, 0], abs=1e-3)  # stopped
     # Same approach until the wall blocks the warm start's way (the first ~12 steps),

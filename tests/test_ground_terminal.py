@@ -9,13 +9,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from _ground_cases import _wall_points, ground_config, make_case
+from _ground_cases import _wall_points, closed_loop, ground_config, make_case
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from test_models import _problem, _residuals, _some_inputs
 
 import pcmpc
-from pcmpc import BackupController, Waypoint, load_config
+from pcmpc import BackupController, load_config
 from pcmpc.config import CostToGoConfig, MultiStartConfig
 from pcmpc.controller import _ranks_better
 from pcmpc.costtogo import excess_field, terminal_excess
@@ -192,25 +192,6 @@ def _jackal(heading_weight: float | None = None, multistart: bool = True):
                                solver=dataclasses.replace(cfg.solver, time_budget_s=10.0))
 
 
-def _closed_loop(cfg, cloud_world, goal, vref, steps):
-    """The controller on its own model as the plant: positions (steps, 2) and yaws (steps,)."""
-    ctrl = BackupController(cfg)
-    model = ctrl.model
-    pos, yaw, ch, vel = np.zeros(3), 0.0, np.zeros(2), np.zeros(3)
-    out, yaws = [], []
-    for _ in range(steps):
-        c, s = math.cos(yaw), math.sin(yaw)
-        local = (cloud_world - pos[:2]) @ np.array([[c, -s], [s, c]])
-        cmd = ctrl.step(vel, Waypoint(np.asarray(goal, float), np.asarray(vref, float)), local, position_m=pos,
-                        yaw_rad=yaw, yaw_rate_radps=ch[1])
-        assert cmd.predicted_violation_m <= cfg.solver.constraint_tolerance_m
-        nxt = model.propagate(vel, yaw, ch, cmd.inputs_mps[0], cfg.model.sample_time_s)
-        pos, yaw, ch, vel = pos + nxt.offset_m, nxt.yaw_rad, nxt.channels, nxt.velocity_mps
-        out.append(pos[:2].copy())
-        yaws.append(yaw)
-    return np.array(out), np.array(yaws)
-
-
 @pytest.mark.filterwarnings("ignore::UserWarning")
 def test_waypoint_behind_with_a_wall_ahead_turns_and_goes():
     # The BARN rest point (docs/results_ground.md): at rest, forward only, a wall 0.6 m
@@ -225,10 +206,10 @@ def test_waypoint_behind_with_a_wall_ahead_turns_and_goes():
     vref = [0.8 * math.cos(ang), 0.8 * math.sin(ang), 0.0]
     wall = _wall_points([0.6, -1.0], [0.6, 1.0], 0.03)
     for ms in (False, True):
-        P, _ = _closed_loop(_jackal(0.0, ms), wall, goal, vref, 30)
+        P, _ = closed_loop(_jackal(0.0, ms), wall, goal, vref, 30)
         assert np.abs(P).max() < 1e-3
     assert _jackal().cost_to_go.heading_weight > 0.0
-    P, yaw = _closed_loop(_jackal(), wall, goal, vref, 30)
+    P, yaw = closed_loop(_jackal(), wall, goal, vref, 30)
     assert yaw[9] > math.radians(30.0) and yaw[16] > math.radians(90.0)
     assert math.hypot(P[-1, 0] - goal[0], P[-1, 1] - goal[1]) < 0.5
 
