@@ -12,7 +12,7 @@ import pytest
 from _ground_cases import _wall_points, closed_loop, ground_config, make_case
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-from test_models import _problem, _residuals, _some_inputs
+from test_models import _active_pairs, _dense_gauss_newton, _kernel_direction, _problem, _residuals, _some_inputs
 
 import pcmpc
 from pcmpc import BackupController, load_config
@@ -20,11 +20,9 @@ from pcmpc.config import CostToGoConfig, MultiStartConfig
 from pcmpc.controller import _ranks_better
 from pcmpc.costtogo import excess_field, terminal_excess
 from pcmpc.ground_terminal import FADE_RADIUS_M, heading_term, with_ground_terminal
-from pcmpc.kernel_data import NO_MULTIPLIERS, GroundNewtonWork, GroundRollout, NeighbourLists, Penalty
 from pcmpc.multistart import MultiStart
 from pcmpc.problem import Problem
 from pcmpc.solver import PenaltySolver
-from pcmpc.solver.directions.ground import ground_direction_kernel
 
 W_X = 50.0  # excess weight (cost per m^2)
 W_H = 30.0  # heading weight
@@ -96,48 +94,23 @@ def test_gauss_newton_direction_with_terminal_terms_solves_the_dense_system(foot
     c = 300.0
     n = prob.horizon_steps
     _, g = prob.penalized(u, c)
-    tr = prob.trajectory(u)
-    rows = prob.circle_positions(tr.positions_m, tr.headings_rad)
-    d = prob.distance_m + prob.covering.radius_m
-    active = [(j, m, i) for j in range(2, n + 1) for m in range(len(rows)) for i in range(prob.cloud_m.shape[0])
-              if ((rows[m][j, :2] - prob.cloud_m[i]) ** 2).sum() < d * d]
+    active, d = _active_pairs(prob, u)
 
     def residuals(v):
         return np.concatenate([_residuals(prob, v, c, active), _terminal_residuals(prob, v)])
 
     free = np.array([True, True, False] * n)
-    x = np.ascontiguousarray(u.reshape(-1))
-    h = 1e-6
-    J = np.zeros((residuals(u).size, 3 * n))
-    for i in np.flatnonzero(free):
-        e = np.zeros(3 * n)
-        e[i] = h
-        J[:, i] = (residuals((x + e).reshape(n, 3)) - residuals((x - e).reshape(n, 3))) / (2 * h)
-    H = 2.0 * J.T @ J
+    H = _dense_gauss_newton(prob, u, residuals, free)
     gf = g.reshape(-1)
     expected = np.zeros(3 * n)
     expected[free] = -np.linalg.solve(H[np.ix_(free, free)], gf[free])
-    ocp = prob.kernel_data()
-    m, a = prob.kernel_points
-    lists = NeighbourLists.create(n, m, a, rows=prob.kernel_rows)
-    pen = Penalty(c, NO_MULTIPLIERS, False, (d * (1 + 1e-9)) ** 2, 0.0)
-    nw = GroundNewtonWork.create(n)
-    nw.free[:] = free.astype(float)
-    out = np.zeros(3 * n)
-    code = ground_direction_kernel(x, np.ascontiguousarray(gf), np.zeros(3 * n), 0.0, 1, ocp, pen, lists,
-                                   GroundRollout.create(n, prob.covering.count), nw, np.zeros(3 * n), out, True)
+    code, out = _kernel_direction(prob, u, c, d, free)
     assert code == 2
     # The finite-difference Jacobian's error (~1e-9 relative) through a system of
     # condition ~1e4: 1e-5 relative.
     assert np.allclose(out, expected, rtol=1e-5, atol=1e-6 * np.abs(expected).max()), np.abs(out - expected).max()
     # And the terms matter for the direction (the test is not vacuous).
-    plain = dataclasses.replace(prob, terminal_heading=np.zeros(2))
-    nw2 = GroundNewtonWork.create(n)
-    nw2.free[:] = free.astype(float)
-    out2 = np.zeros(3 * n)
-    ground_direction_kernel(x, np.ascontiguousarray(plain.penalized(u, c)[1].reshape(-1)), np.zeros(3 * n), 0.0, 1,
-                            plain.kernel_data(), pen, NeighbourLists.create(n, m, a, rows=prob.kernel_rows),
-                            GroundRollout.create(n, prob.covering.count), nw2, np.zeros(3 * n), out2, True)
+    _, out2 = _kernel_direction(dataclasses.replace(prob, terminal_heading=np.zeros(2)), u, c, d, free)
     assert np.abs(out - out2).max() > 1e-3
 
 

@@ -217,6 +217,48 @@ def _residuals(prob, u, c, active):
     return np.concatenate(out)
 
 
+def _active_pairs(prob, u):
+    """(j, circle, point) of every constrained step whose footprint circle is within the
+    kernels' distance d of a cloud point at u, and that d."""
+    n = prob.horizon_steps
+    tr = prob.trajectory(u)
+    rows = prob.circle_positions(tr.positions_m, tr.headings_rad)
+    d = prob.distance_m + prob.covering.radius_m
+    active = [(j, m, i) for j in range(2, n + 1) for m in range(len(rows)) for i in range(prob.cloud_m.shape[0])
+              if ((rows[m][j, :2] - prob.cloud_m[i]) ** 2).sum() < d * d]
+    return active, d
+
+
+def _dense_gauss_newton(prob, u, residuals, free):
+    """H_GN = 2 J^T J (3N, 3N), J the central finite-difference Jacobian of residuals(u)
+    (an independent numpy model) in the free inputs (the other columns zero)."""
+    n = prob.horizon_steps
+    x = np.ascontiguousarray(u.reshape(-1))
+    h = 1e-6
+    J = np.zeros((residuals(u).size, 3 * n))
+    for i in np.flatnonzero(free):
+        e = np.zeros(3 * n)
+        e[i] = h
+        J[:, i] = (residuals((x + e).reshape(n, 3)) - residuals((x - e).reshape(n, 3))) / (2 * h)
+    return 2.0 * J.T @ J
+
+
+def _kernel_direction(prob, u, c, d, free):
+    """The compiled Riccati direction (ground_direction_kernel) at u, penalty c, on the free inputs."""
+    n = prob.horizon_steps
+    x = np.ascontiguousarray(u.reshape(-1))
+    gf = np.ascontiguousarray(prob.penalized(u, c)[1].reshape(-1))
+    m, a = prob.kernel_points
+    pen = Penalty(c, NO_MULTIPLIERS, False, (d * (1 + 1e-9)) ** 2, 0.0)
+    nw = GroundNewtonWork.create(n)
+    nw.free[:] = free.astype(float)
+    out = np.zeros(3 * n)
+    code = ground_direction_kernel(x, gf, np.zeros(3 * n), 0.0, 1, prob.kernel_data(), pen,
+                                   NeighbourLists.create(n, m, a, rows=prob.kernel_rows),
+                                   GroundRollout.create(n, prob.covering.count), nw, np.zeros(3 * n), out, True)
+    return code, out
+
+
 @pytest.mark.parametrize("kind", KINDS)
 @pytest.mark.parametrize("footprint", ["circle", "polygon"])
 def test_gauss_newton_direction_solves_the_dense_system(kind, footprint):
@@ -227,34 +269,14 @@ def test_gauss_newton_direction_solves_the_dense_system(kind, footprint):
     c = 300.0
     n = prob.horizon_steps
     _, g = prob.penalized(u, c)
-    tr = prob.trajectory(u)
-    rows = prob.circle_positions(tr.positions_m, tr.headings_rad)
-    d = prob.distance_m + prob.covering.radius_m
-    active = [(j, m, i) for j in range(2, n + 1) for m in range(len(rows)) for i in range(prob.cloud_m.shape[0])
-              if ((rows[m][j, :2] - prob.cloud_m[i]) ** 2).sum() < d * d]
+    active, d = _active_pairs(prob, u)
     assert active
     free = np.array([True, True, False] * n)
-    x = np.ascontiguousarray(u.reshape(-1))
-    h = 1e-6
-    J = np.zeros((_residuals(prob, u, c, active).size, 3 * n))
-    for i in np.flatnonzero(free):
-        e = np.zeros(3 * n)
-        e[i] = h
-        J[:, i] = (_residuals(prob, (x + e).reshape(n, 3), c, active) - _residuals(prob, (x - e).reshape(n, 3), c, active)) / (2 * h)
-    H = 2.0 * J.T @ J
+    H = _dense_gauss_newton(prob, u, lambda v: _residuals(prob, v, c, active), free)
     gf = g.reshape(-1)
     expected = np.zeros(3 * n)
     expected[free] = -np.linalg.solve(H[np.ix_(free, free)], gf[free])
-    ocp = prob.kernel_data()
-    m, a = prob.kernel_points
-    lists = NeighbourLists.create(n, m, a, rows=prob.kernel_rows)
-    pen = Penalty(c, NO_MULTIPLIERS, False, (d * (1 + 1e-9)) ** 2, 0.0)
-    ro = GroundRollout.create(n, prob.covering.count)
-    nw = GroundNewtonWork.create(n)
-    nw.free[:] = free.astype(float)
-    out = np.zeros(3 * n)
-    kind_code = ground_direction_kernel(x, np.ascontiguousarray(gf), np.zeros(3 * n), 0.0, 1, ocp, pen, lists, ro, nw,
-                                        np.zeros(3 * n), out, True)
+    kind_code, out = _kernel_direction(prob, u, c, d, free)
     assert kind_code == 2
     assert np.allclose(out, expected, rtol=1e-5, atol=1e-6 * np.abs(expected).max()), np.abs(out - expected).max()
 
