@@ -30,7 +30,7 @@ from .filter import (FilterState, as_twist, capped_config, filter_problem_config
                      model_input_from_twist, output_speed, solve_capped, stop_twist, twist_from_model_input)
 from .models import MotionModel, Trajectory, make_model
 from .ground_terminal import with_ground_terminal
-from .multistart import MultiStart, with_cost_to_go
+from .multistart import MultiStart, blocking_clusters, with_cost_to_go
 from .perception import FieldOfView, Measurement, Perception, Pose2D, TrackedObstacle
 from .problem import FIRST_CONSTRAINED_STEP, Problem
 from .solver import PenaltySolver, SolveResult, SolveStatus, Solver
@@ -289,10 +289,14 @@ class BackupController:
         reference = np.concatenate([to_local @ rel, to_local @ wp.velocity_mps])
         u_prev, warm = self._warm_start(to_local)
         problem = _build_problem(self.config, v0, reference, points, u_prev, scene, channels=obs.channels)
+        # The blocking cluster, once per step: the cost-to-go, the ground terminal terms and
+        # the multi-start all ask (the terminal terms they add do not change it).
+        blocking = (blocking_clusters(problem) if self._cost_to_go is not None or self._ground_terminal is not None
+                    or self._multistart is not None else None)
         if self._cost_to_go is not None:
-            problem = with_cost_to_go(problem, points, self._cost_to_go)
+            problem = with_cost_to_go(problem, points, self._cost_to_go, blocking)
         elif self._ground_terminal is not None:
-            problem = with_ground_terminal(problem, points, self._ground_terminal)
+            problem = with_ground_terminal(problem, points, self._ground_terminal, blocking)
         observed = scene.observed if scene is not None and scene.avoid_unknown else None
         young = obs.young
         if self._multistart is None:
@@ -300,7 +304,8 @@ class BackupController:
         else:
             result = self._multistart.solve(
                 self._solver, problem, warm, lambda: self.fallback_inputs(problem.velocity_mps, problem.channels),
-                time_budget_s, lambda r: self._violation_sums(problem, r, observed, young), _ranks_better)
+                time_budget_s, lambda r: self._violation_sums(problem, r, observed, young), _ranks_better,
+                blocking=blocking)
         self._extras = {} if times is None else {
             "latency_s": times.latency_s, "odometry_age_s": times.odometry_age_s,
             "tracks": () if scene is None else scene.tracks,

@@ -45,7 +45,7 @@ import math
 import numpy as np
 
 from .config import CostToGoConfig, ModelKind
-from .multistart import blocking_clusters, with_cost_to_go
+from .multistart import Blocking, blocking_clusters, with_cost_to_go
 from .problem import Problem
 
 __all__ = ["FADE_RADIUS_M", "heading_term", "with_ground_terminal"]
@@ -66,15 +66,19 @@ def heading_term(problem: Problem, weight: float) -> np.ndarray:
     return np.array([float(weight) * fade, math.atan2(g[1], g[0])])
 
 
-def with_ground_terminal(problem: Problem, points_m: np.ndarray, config: CostToGoConfig) -> Problem:
+def with_ground_terminal(problem: Problem, points_m: np.ndarray, config: CostToGoConfig,
+                         blocking: Blocking | None = None) -> Problem:
     """The diff-drive problem with its terminal terms (module docstring): the heading term
     when config.heading_weight > 0 and nothing blocks the way to the waypoint, the excess field when config.enabled and
     config.ground_excess (on steps where a cluster blocks the way, as omni's). points_m
-    (P, 2): the cloud the field is built on."""
+    (P, 2): the cloud the field is built on. blocking: the problem's blocking_clusters, if
+    the caller has them (computed here otherwise)."""
     if problem.config.model.kind is not ModelKind.DIFF_DRIVE:
         return problem
+    blocking = blocking_clusters(problem) if blocking is None else blocking
     if config.enabled and config.ground_excess:
-        problem = with_cost_to_go(problem, points_m, config, distance_m=problem.distance_m + problem.config.footprint.half_width_m)
-    if config.heading_weight > 0.0 and not blocking_clusters(problem).blocked:
+        problem = with_cost_to_go(problem, points_m, config, blocking,
+                                  distance_m=problem.distance_m + problem.config.footprint.half_width_m)
+    if config.heading_weight > 0.0 and not blocking.blocked:
         problem = dataclasses.replace(problem, terminal_heading=heading_term(problem, config.heading_weight))
     return problem

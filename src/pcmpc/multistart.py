@@ -547,10 +547,13 @@ class MultiStart:
         time_budget_s: float | None,
         rank: RankFn,
         ranks_better: BetterFn,
+        blocking: Blocking | None = None,
     ) -> SolveResult:
         """Solve from every start within time_budget_s (None: the solver's default) and
         return the chosen SolveResult; its solve_time_s, inner_iterations and
-        outer_iterations are totals over the starts (what the step spent).
+        outer_iterations are totals over the starts (what the step spent). blocking: the
+        problem's blocking_clusters, when the caller has them already (the cloud, the goal
+        and the reach decide them, not the terminal terms added since).
 
         brake_mps: the brake start (N, 3), or a callable returning it (computed only when
         the brake start runs).
@@ -563,7 +566,7 @@ class MultiStart:
         if budget is None:
             settings = getattr(solver, "settings", None)
             budget = getattr(settings, "time_budget_s", None)
-        blocking = blocking_clusters(problem)
+        blocking = blocking_clusters(problem) if blocking is None else blocking
         if not blocking.blocked:
             self._side = 0
         starts = [shifted_start(warm_mps)]
