@@ -158,7 +158,14 @@ def moving_record(log, speed_limit_mps: float) -> dict[str, Any]:
     if not log.steps or not log.moving_clearance_m.size:
         return {"clear_slow_m": None, "clear_fast_m": None, "max_walker_speed_mps": None}
     clear = log.moving_clearance_m + log.body_radius_m
-    vel = walker_velocities(log.world, log.time_s, float(np.median(log.position_m[:, 2])))
+    times = log.time_s
+    final = np.asarray(log.final_moving_clearance_m, dtype=float)
+    if final.shape == (clear.shape[1],):
+        # The state after the last command (a collision run ends in it): without it the
+        # minimum left out the state that touched (issue 15's reporting bug, here too).
+        clear = np.vstack((clear, final[None] + log.body_radius_m))
+        times = np.append(times, times[-1] + log.sample_time_s)
+    vel = walker_velocities(log.world, times, float(np.median(log.position_m[:, 2])))
     speed = np.hypot(vel[..., 0], vel[..., 1])
     slow = np.isfinite(clear) & (speed <= speed_limit_mps + 1e-9)
     fast = np.isfinite(clear) & (speed > speed_limit_mps + 1e-9)
@@ -168,10 +175,11 @@ def moving_record(log, speed_limit_mps: float) -> dict[str, Any]:
     k, j = np.unravel_index(int(np.argmin(np.where(np.isfinite(clear), clear, np.inf))), clear.shape)
     return {"clear_slow_m": pick(slow), "clear_fast_m": pick(fast),
             "max_walker_speed_mps": float(np.nanmax(speed)) if np.isfinite(speed).any() else None,
-            "closest": {"time_s": float(log.time_s[k]), "walker": log.moving_names[j],
+            "closest": {"time_s": float(times[k]), "walker": log.moving_names[j],
                         "clearance_m": float(clear[k, j]), "walker_speed_mps": float(speed[k, j]),
-                        "vehicle_speed_mps": float(np.linalg.norm(log.velocity_mps[k, :2])),
-                        "status": log.status[k],
+                        # the final state's: the last row's velocity and status (the step into it)
+                        "vehicle_speed_mps": float(np.linalg.norm(log.velocity_mps[min(k, log.steps - 1), :2])),
+                        "status": log.status[min(k, log.steps - 1)],
                         "walkers_within_1m": int((clear[k] < 1.0).sum()),
                         # None: it walked one constant velocity all along
                         "since_course_change_s": _finite_or_none(since_course_change(vel[:, j], int(k),
