@@ -128,3 +128,93 @@ def test_a_walker_leaves_no_trail_in_the_memory_once_its_track_moves():
             moved = True
             assert len(per._memory) == 0, (k, per._memory.points_odom_m)
     assert moved
+
+
+def _render(discs, n=360):
+    """A 360-beam scan (beam 0 at -pi) of discs [(cx, cy, radius)] seen from the origin."""
+    ang = -math.pi + 2 * math.pi / n * np.arange(n)
+    r = np.full(n, np.inf)
+    for cx, cy, rad in discs:
+        b = np.cos(ang) * cx + np.sin(ang) * cy
+        disc = b * b - (cx * cx + cy * cy - rad * rad)
+        hit = np.where((disc >= 0) & (b > 0), b - np.sqrt(np.maximum(disc, 0)), np.inf)
+        r = np.minimum(r, hit)
+    return _scan(r)
+
+
+def test_a_disc_is_seen_empty_only_when_every_beam_across_it_sees_beyond_it():
+    from pcmpc.perception.pipeline import _seen_empty
+
+    # Beams every 10 degrees from 0 (36 beams, a full circle), no return but beam 9 (+y,
+    # a return at 1 m), beam 18 (-x, NaN) and beam 27 (-y, a return at 3.3 m).
+    inc = math.radians(10.0)
+    r = np.full(36, np.inf)
+    r[9], r[18], r[27] = 1.0, np.nan, 3.3
+    q = np.array([
+        [2.0, 0.0],    # beam 0 (+ its neighbours) see out to range_max: empty
+        [0.0, 2.0],    # behind beam 9's return: hidden -> not empty
+        [-2.0, 0.0],   # beam 18 NaN: no information -> not empty
+        [0.0, -3.0],   # beam 27 returns at 3.3, the disc's far side is at 3.2 (+ tol 0.05): empty
+        [0.0, -3.1],   # far side 3.3 + tol: the return may be the disc itself -> not empty
+        [9.8, 0.0],    # beyond range_max (10) with its radius and tol -> not empty
+        [0.1, 0.0],    # the sensor inside the disc -> not empty
+        [2.0, -0.01],  # straddles beam 0 and beam 35 (the wrap of a full circle): empty
+    ])
+    rad = np.full(q.shape[0], 0.2)
+    out = np.zeros(q.shape[0], dtype=np.bool_)
+    _seen_empty(q, rad, 0.0, inc, r, 0.05, 10.0, 0.05, out)
+    assert out.tolist() == [True, False, False, True, False, False, False, True]
+    # A partial field of view (beams 0..17 only, 0 to 170 degrees): a disc at -x/-y is
+    # outside the beams -> not empty; one across its edge (beam 0 and "beam -1") neither.
+    out = np.zeros(2, dtype=np.bool_)
+    _seen_empty(np.array([[0.0, -2.0], [2.0, -0.05]]), np.array([0.2, 0.2]), 0.0, inc, r[:18], 0.05, 10.0, 0.05,
+                out)
+    assert out.tolist() == [False, False]
+
+
+def _walk(per, centres, t0=0.0, extra=()):
+    """Feed per one 360-beam scan per centre (a 0.3 m walker, plus static discs extra),
+    body at the origin; returns the moving tracks' (id, position) after each scan."""
+    from pcmpc.perception import Measurement
+
+    out = []
+    for k, c in enumerate(centres):
+        t = t0 + k * DT
+        per.update(Measurement(t, _render([(c[0], c[1], 0.3), *extra])), Pose2D())
+        out.append([(tr.track_id, tr.position_m) for tr in per.scene(Pose2D(), t).tracks if tr.moving])
+    return out
+
+
+def test_a_walker_that_turns_back_leaves_no_coasting_ghost_where_the_scan_sees_free_space():
+    # A walker 3 m away crosses at 1.5 m/s, then turns back on the spot (a random-waypoint
+    # turn). If the turn breaks the association (the innovation beyond the gate), the old
+    # track has no match; coasting, it would predict a person walking on for
+    # max_coast_s (1 s: 1.5 m) where the scan sees nobody. It must be gone at the first
+    # scan that sees its predicted place empty, here within 2 scans of the turn.
+    per = Perception(PerceptionConfig(), 0.7, 20, 0.1)
+    v = 1.5
+    ahead = [np.array([3.0, -2.0 + v * k * DT]) for k in range(20)]
+    back = [ahead[-1] - np.array([0.0, v * (k + 1) * DT]) for k in range(10)]
+    moving = _walk(per, ahead + back)
+    ids_before = {i for i, _ in moving[19]}
+    assert ids_before, "the walker must be tracked as moving before the turn"
+    for k in range(22, 30):
+        ghosts = [(i, p) for i, p in moving[k] if np.hypot(*(p - back[k - 20])) > 0.6]
+        assert not ghosts, (k, ghosts, back[k - 20])
+
+
+def test_a_walker_hidden_behind_a_nearer_object_keeps_its_track():
+    # The same walker passes behind a pillar (a 0.25 m disc at 1.5 m, on the line of
+    # sight; it hides the walker's whole disc while its bearing is within 3.9 degrees,
+    # 3-4 scans): its predicted place is behind a return, not seen empty, so the track
+    # coasts through and the walker comes out under the same id (no new, unconfirmed
+    # track).
+    per = Perception(PerceptionConfig(), 0.7, 20, 0.1)
+    v = 1.2
+    path = [np.array([3.0, -3.5 + v * k * DT]) for k in range(58)]
+    moving = _walk(per, path, extra=[(1.5, 0.0, 0.25)])
+    half = math.asin(0.25 / 1.5) - math.asin(0.3 / 3.0)
+    hidden = [k for k, c in enumerate(path) if abs(math.atan2(c[1], c[0])) < half]
+    assert len(hidden) >= 3
+    ids = [{i for i, _ in moving[k]} for k in range(hidden[0] - 3, hidden[-1] + 4)]
+    assert all(x == ids[0] and len(x) == 1 for x in ids), ids

@@ -278,3 +278,17 @@ def test_moving_flag_has_hysteresis():
     held, plain = flags(0.5), flags(1.0)
     assert held[29] and held[-20:].all()
     assert plain[29] and not plain[-20:].any()
+
+
+def test_drop_deletes_exactly_the_given_tracks():
+    tr = Tracker(TrackerConfig())
+    z = np.array([[0.0, 0.0], [2.0, 0.0], [4.0, 0.0]])
+    for k in range(3):
+        upd = tr.update_odom(z + [0.1 * k, 0.0], [0.2, 0.2, 0.2], 0.1 * k)
+    ids = upd.tracks.ids.copy()
+    tr.drop([ids[1], 999])  # an unknown id is ignored
+    after = tr.tracks
+    assert after.ids.tolist() == [ids[0], ids[2]]
+    assert np.allclose(after.positions_m, upd.tracks.positions_m[[0, 2]])
+    tr.drop([])
+    assert len(tr) == 2

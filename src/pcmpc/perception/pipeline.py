@@ -126,6 +126,48 @@ def _not_seen_again(q, angle_min, inc, ranges, range_min, range_max, tol, keep):
             keep[i] = r > seen_to + tol
 
 
+@nb.njit(cache=True, nogil=True)
+def _seen_empty(q, radius, angle_min, inc, ranges, range_min, range_max, tol, out):  # pragma: no cover
+    """out[k] = the scan (sensor frame, beams angle_min + b inc) sees the whole disc of
+    centre q[k] and radius radius[k] empty: at least one beam crosses it, every beam that
+    does is inside the scan, informative (not NaN, not below range_min) and sees beyond
+    the disc's far side by more than tol (a beam with no return, +inf or beyond
+    range_max, sees out to range_max). A disc partly outside the beams, behind a return,
+    or beyond range_max is not seen empty: it may be hidden there."""
+    nb_beams = ranges.shape[0]
+    two_pi = 2.0 * np.pi
+    full = nb_beams * inc >= two_pi - 1e-9
+    for k in range(q.shape[0]):
+        out[k] = False
+        r = np.sqrt(q[k, 0] * q[k, 0] + q[k, 1] * q[k, 1])
+        if r <= radius[k] or r + radius[k] + tol > range_max:
+            continue
+        half = np.arcsin(radius[k] / r)
+        a = np.arctan2(q[k, 1], q[k, 0]) - angle_min
+        a = a - two_pi * np.floor(a / two_pi)
+        b0 = int(np.ceil((a - half) / inc))
+        b1 = int(np.floor((a + half) / inc))
+        if b1 < b0:  # a disc narrower than the beam spacing: the nearest beam
+            b0 = b1 = int(np.floor(a / inc + 0.5))
+        empty = True
+        for b in range(b0, b1 + 1):
+            i = b
+            if full:
+                i = b % nb_beams
+            if i < 0 or i >= nb_beams:
+                empty = False
+                break
+            rb = ranges[i]
+            if np.isnan(rb) or rb < range_min:
+                empty = False
+                break
+            seen_to = range_max if (np.isinf(rb) or rb > range_max) else rb
+            if seen_to <= r + radius[k] + tol:
+                empty = False
+                break
+        out[k] = empty
+
+
 def mount_arm_mask(points_body: np.ndarray, arm_m: np.ndarray) -> np.ndarray:
     """Points (P, 2) of the body frame on the vehicle's sensor arm: the rectangle from the
     body origin to the sensor's position arm_m (2,), as wide on each side as the arm is
@@ -272,6 +314,9 @@ class Perception:
             _partly_hidden(clusters.labels, beams, scan.ranges_m, scan.range_min_m, scan.range_max_m, gap,
                            measurement.fov.is_full_circle, unreliable)
         upd = self._tracker.update(clusters, pose, t, unreliable)
+        if measurement.is_scan and len(upd.tracks):
+            # (upd keeps the dropped rows: no cluster refers to them, see below)
+            self._drop_contradicted(upd.tracks, measurement, pose, t)
         moving_pts = upd.cluster_moving[clusters.labels] if pts.shape[0] else np.zeros(0, dtype=bool)
         if not oversized:
             still = ~moving_pts
@@ -303,6 +348,28 @@ class Perception:
             self._regions.add(ObservedRegion.from_measurement(measurement, us.cloud_bin_rad,
                                                               empty_is_free=us.cloud_empty_is_free), pose, t)
         return jumped
+
+    def _drop_contradicted(self, tracks, measurement: Measurement, pose: Pose2D, t: float) -> None:
+        """Delete the moving tracks this scan missed whose predicted place it sees empty.
+        A track without a match coasts on its prediction (max_coast_s) so that a walker
+        hidden for a scan keeps its velocity; where the scan sees through that place, the
+        walker is not there (it turned, and its next cluster started a new track): coasting
+        would predict a person walking on where nobody is, for up to max_coast_s, beside
+        the real one. The disc tested is the track's extent plus 2 sigma of its position."""
+        cand = np.flatnonzero(tracks.moving & (tracks.last_hit_s < t))
+        if cand.size == 0:
+            return
+        scan = measurement.data
+        sensor_from_odom = pose.compose(measurement.sensor_pose).inverse()
+        q = np.ascontiguousarray(sensor_from_odom.apply(tracks.positions_m[cand]))
+        cov = tracks.covariances[cand]
+        sigma = np.sqrt(np.maximum(cov[:, 0, 0], cov[:, 1, 1]))
+        radius = np.ascontiguousarray(tracks.extent_radius_m[cand] + 2.0 * sigma)
+        empty = np.empty(cand.size, dtype=np.bool_)
+        _seen_empty(q, radius, scan.angle_min_rad, scan.angle_increment_rad, scan.ranges_m, scan.range_min_m,
+                    measurement.fov.range_max_m, SEEN_AGAIN_TOLERANCE_M, empty)
+        if empty.any():
+            self._tracker.drop(tracks.ids[cand[empty]])
 
     def _static_points(self, pose_now: Pose2D) -> tuple[np.ndarray, float]:
         """(points (P, 2) body frame at pose_now, the spacing of the net some were thinned by)."""

@@ -492,12 +492,7 @@ class Tracker:
             self._moving = np.concatenate((self._moving, np.zeros(nn, dtype=bool)))
             cluster_track[usable[new]] = ids_new
         # deaths
-        alive = (t - self._last_hit) <= cfg.max_coast_s
-        if not alive.all():
-            self._x, self._P, self._ids = self._x[alive], self._P[alive], self._ids[alive]
-            self._hits, self._last_hit = self._hits[alive], self._last_hit[alive]
-            self._extent, self._static = self._extent[alive], self._static[alive]
-            self._moving = self._moving[alive]
+        self._keep((t - self._last_hit) <= cfg.max_coast_s)
         self._snapshot = None
         tracks = self.tracks
         # ids increase along the rows (births are appended), so a sorted lookup finds them
@@ -507,6 +502,22 @@ class Tracker:
         if len(tracks):
             cluster_moving &= (tracks.ids[row] == cluster_track) & tracks.moving[row]
         return TrackerUpdate(bool(jumped), tracks, cluster_track, cluster_moving)
+
+    def _keep(self, alive: np.ndarray) -> None:
+        if not alive.all():
+            self._x, self._P, self._ids = self._x[alive], self._P[alive], self._ids[alive]
+            self._hits, self._last_hit = self._hits[alive], self._last_hit[alive]
+            self._extent, self._static = self._extent[alive], self._static[alive]
+            self._moving = self._moving[alive]
+            self._snapshot = None
+
+    def drop(self, track_ids: Any) -> None:
+        """Delete the tracks with these ids (unknown ids are ignored): a track the
+        measurement contradicts (pcmpc.perception.pipeline: its predicted place is seen
+        empty) should not coast on."""
+        ids = np.asarray(track_ids, dtype=np.int64).reshape(-1)
+        if ids.size and self._ids.size:
+            self._keep(~np.isin(self._ids, ids))
 
     @property
     def tracks(self) -> TrackSet:
