@@ -552,12 +552,18 @@ class MultiStartConfig:
       already solved this step, it is dropped (it slides into that solution's basin), else
       its solve continues from there (>= 0; 0: every detour runs its full solve). Omni
       only. Default 8: see docs/design.md ("Multi-start", screening).
+    escape_starts: omni, with moving obstacles, when the warm start's solution is unsafe:
+      this many more starts, constant full-speed inputs toward the input box's corners (4)
+      or evenly spaced bearings on its boundary (pcmpc.multistart.escape_starts), screened
+      like the detours, beyond max_starts, within the step's time budget (>= 0; 0: off).
+      Default 4: see docs/design.md ("Multi-start", escape starts).
     """
 
     enabled: bool = True
     max_starts: int = 4
     hysteresis_relative: float = 0.05
     screen_iterations: int = 8
+    escape_starts: int = 4
 
     def __post_init__(self) -> None:
         o = "multistart"
@@ -570,6 +576,7 @@ class MultiStartConfig:
             raise ValueError(f"multistart.hysteresis_relative must be in [0, 1), got {self.hysteresis_relative!r}")
         object.__setattr__(self, "hysteresis_relative", h)
         object.__setattr__(self, "screen_iterations", _int_at_least(o, "screen_iterations", self.screen_iterations, 0))
+        object.__setattr__(self, "escape_starts", _int_at_least(o, "escape_starts", self.escape_starts, 0))
 
 
 @dataclass(frozen=True)

@@ -96,6 +96,7 @@ __all__ = [
     "brake_start",
     "detour_starts",
     "model_starts",
+    "escape_starts",
     "side_of",
     "with_cost_to_go",
 ]
@@ -422,6 +423,29 @@ def detour_starts(problem: Problem, paths, z_mps: np.ndarray) -> list[Start]:
     return out
 
 
+def escape_starts(problem: Problem, count: int, z_mps: np.ndarray) -> list[Start]:
+    """``count`` constant inputs at full speed on the boundary of the input box, at the
+    bearings pi/4 + 2 pi a / count (4: the box's corners, its fastest directions; 8: the
+    corners and the axes), (N, 3) each, z inputs z_mps (N,) from another start. Omni: run
+    when the step's warm solution is unsafe with moving obstacles about (see
+    MultiStart.solve): from a person walking at the vehicle faster than it can flee
+    straight back, the shifted warm start stays in the basin of fleeing straight back (the
+    least-violation plan over the horizon until the person closes in), where a flight
+    sideways along a corner of the box gets out of the person's way."""
+    lo, hi = problem.input_box()
+    out = []
+    for a in range(count):
+        ang = 0.25 * math.pi + 2.0 * math.pi * a / count
+        c, s = math.cos(ang), math.sin(ang)
+        scale = 1.0 / max(abs(c), abs(s))
+        u = np.empty((z_mps.shape[0], 3))
+        u[:, 0] = min(max(c * scale * (hi[0] if c >= 0 else -lo[0]), lo[0]), hi[0])
+        u[:, 1] = min(max(s * scale * (hi[1] if s >= 0 else -lo[1]), lo[1]), hi[1])
+        u[:, 2] = z_mps
+        out.append(Start("escape", u))
+    return out
+
+
 def model_starts(problem: Problem, blocking: Blocking, max_count: int, warm_mps: np.ndarray) -> list[Start]:
     """The model-specific starts beyond the warm and the brake start, in the order they
     run: omni, ``detour_starts`` of up to max_count detour paths; diff_drive, the pursuit
@@ -589,7 +613,7 @@ class MultiStart:
             """Solve from start; False when the screening dropped it."""
             remaining = None if budget is None else budget - (time.perf_counter() - t0)
             u0 = start.inputs_mps
-            if screen is not None and start.kind == "detour" and start.sides:
+            if screen is not None and ((start.kind == "detour" and start.sides) or start.kind == "escape"):
                 pre = solver.solve(problem, warm_start=u0, time_budget_s=remaining, settings=screen)
                 spent[0] += pre.inner_iterations
                 spent[1] += pre.outer_iterations
@@ -622,7 +646,13 @@ class MultiStart:
             brake = brake_start(brake_mps() if callable(brake_mps) else brake_mps)
             if float(np.abs(brake.inputs_mps - starts[0].inputs_mps).max(initial=0.0)) > 1e-6:
                 pending = [brake] + detours
-        for st in pending[: cfg.max_starts - 1]:
+        pending = pending[: cfg.max_starts - 1]
+        if cfg.escape_starts and problem.moving_m.shape[1] and not problem.config.model.is_ground \
+                and any(k > 0.0 for k in keys[0]):
+            pending = pending + escape_starts(problem, cfg.escape_starts, starts[0].inputs_mps[:, 2])
+            if screen is None:
+                screen = self._screen_settings(solver, problem)
+        for st in pending:
             if budget is not None and time.perf_counter() - t0 >= budget:
                 break
             if run(st):
