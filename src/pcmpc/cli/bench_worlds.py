@@ -23,9 +23,11 @@ from ..sim.batch import (
 )
 
 #: what ``--lidar auto`` / ``--footprint auto`` mean per plant: the diff-drive plant is the
-#: BARN Challenge's Jackal (its UST-10 at its mount, its 0.508 x 0.430 m footprint)
-_AUTO_LIDAR = {"diff_drive": "jackal_ust10"}
-_AUTO_FOOTPRINT = {"diff_drive": "jackal"}
+#: BARN Challenge's Jackal (its UST-10 at its mount, its 0.508 x 0.430 m footprint); the
+#: car-like plant carries a forward UST-10 (configs/car.yaml's car) and the controller
+#: configuration's footprint polygon (its body about the rear axle: no centred preset fits)
+_AUTO_LIDAR = {"diff_drive": "jackal_ust10", "ackermann": "car_ust10"}
+_AUTO_FOOTPRINT = {"diff_drive": "jackal", "ackermann": "config"}
 
 __all__ = ["add_arguments", "run"]
 
@@ -33,7 +35,9 @@ __all__ = ["add_arguments", "run"]
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """Options of ``pcmpc bench-worlds`` (no heavy imports here)."""
     p.add_argument("worlds", nargs="+", metavar="WORLDS",
-                   help="world sets: barn:A-B[@FOLDER], barn:i,j,..., a folder, a glob pattern or a file")
+                   help="world sets: barn:A-B[@FOLDER], barn:i,j,..., car:[KIND:]A-B[@FOLDER] (car-like scenarios "
+                        "generated for --config's car, kinds corridor, turn, s_bend, gap), a folder, a glob pattern "
+                        "or a file")
     p.add_argument("--barn-dir", metavar="DIR", help="BARN folder for barn: sets (default: $PCMPC_BARN_DIR or ../shared/data/barn)")
     p.add_argument("--pairs", metavar="FILE", help="YAML of start/goal pairs per world (non-BARN worlds)")
     p.add_argument("--num-pairs", type=int, default=20, metavar="N", help="pairs sampled per non-BARN world without --pairs (default: %(default)s)")
@@ -59,12 +63,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--goal-tolerance", type=float, metavar="M", help="reached radius (default: 1.0 on BARN worlds, 0.5 elsewhere)")
     p.add_argument("--body-radius", type=float, default=0.33, metavar="M", help="collision disc radius (default: %(default)s, Jackal circumscribed)")
     p.add_argument("--altitude", type=float, default=0.3, metavar="M", help="z of starts and goals (default: %(default)s)")
-    p.add_argument("--footprint", default="auto", metavar="none|jackal|LxW",
-                   help="collision shape: none (the --body-radius disc), jackal (0.508 x 0.430 m) or a centred LxW "
-                        "rectangle in metres, oriented with the plant's yaw (default auto: jackal for diff_drive, else none)")
+    p.add_argument("--footprint", default="auto", metavar="none|jackal|config|LxW",
+                   help="collision shape: none (the --body-radius disc), jackal (0.508 x 0.430 m), config (the "
+                        "--config footprint polygon; the disc for a circle footprint) or a centred LxW rectangle in "
+                        "metres, oriented with the plant's yaw (default auto: jackal for diff_drive, config for "
+                        "ackermann, else none)")
     p.add_argument("--lidar", default="auto", metavar="PRESET",
-                   help="lidar preset (default_360, ust10_270, jackal_ust10, sick_180, depth_camera_87; default auto: "
-                        "jackal_ust10 for diff_drive, else default_360)")
+                   help="lidar preset (default_360, ust10_270, jackal_ust10, car_ust10, sick_180, depth_camera_87; "
+                        "default auto: jackal_ust10 for diff_drive, car_ust10 for ackermann, else default_360)")
     p.add_argument("--lidar-fov-deg", type=float, metavar="DEG",
                    help="field of view, degrees, facing forward (the preset's beam spacing is kept unless --lidar-beams)")
     p.add_argument("--lidar-beams", type=int, metavar="N", help="number of beams")
@@ -123,12 +129,25 @@ def lidar_fields(args: argparse.Namespace) -> dict:
     return fields
 
 
+def config_footprint(config: str):
+    """The footprint polygon (V, 2) of the controller configuration ``config`` (a file or
+    a built-in name), or None (the disc) when its footprint is a circle."""
+    from ..footprint import FootprintKind
+    from ..sim.batch import resolve_config
+
+    cfg, _ = resolve_config(config)
+    if cfg.footprint.kind is not FootprintKind.POLYGON:
+        return None
+    return tuple(tuple(v) for v in cfg.footprint.vertices_m)
+
+
 def run(args: argparse.Namespace) -> int:
     """``pcmpc bench-worlds``: run the batch, print the summary table and the files."""
     from ..sim.body import footprint_from_text
 
     lidar = lidar_fields(args)
     fp_word = _AUTO_FOOTPRINT.get(args.plant, "none") if args.footprint == "auto" else args.footprint
+    footprint = config_footprint(args.config) if fp_word.strip().lower() == "config" else footprint_from_text(fp_word)
     spec = BatchSpec(
         worlds=args.worlds, out_dir=args.out, barn_dir=args.barn_dir, pairs_file=args.pairs, num_pairs=args.num_pairs,
         pair_seed=args.pair_seed, min_clearance_m=args.min_clearance, min_separation_m=args.min_separation,
@@ -136,7 +155,7 @@ def run(args: argparse.Namespace) -> int:
         duration_s=args.duration, goal_tolerance_m=args.goal_tolerance, body_radius_m=args.body_radius,
         altitude_m=args.altitude, lidar=lidar, workers=args.workers,
         scheduler=LOCAL_CLUSTER if args.dask else args.scheduler,
-        retry_errors=args.retry_errors, controllers=tuple(args.controller), footprint_m=footprint_from_text(fp_word),
+        retry_errors=args.retry_errors, controllers=tuple(args.controller), footprint_m=footprint,
     )
     res = run_batch(spec, progress=not args.no_progress)
     for ws in res.sets:

@@ -30,7 +30,8 @@ Presets (:data:`LIDAR_PRESETS`, :meth:`LidarConfig.preset`; sources in
 ``docs/simulation.md``): ``default_360`` (the default, 360 beams, 10 m), ``ust10_270``
 (Hokuyo UST-10LX: 270°, 1081 beams 0.25° apart, 0.02-30 m), ``jackal_ust10`` (that
 sensor where the BARN Challenge's Jackal carries it: 0.055 m ahead of the base centre,
-facing forward), ``sick_180`` (SICK LMS2xx
+facing forward), ``car_ust10`` (that sensor on the car of ``configs/car.yaml``, 0.55 m
+ahead of the rear-axle centre, facing forward), ``sick_180`` (SICK LMS2xx
 family at 0.5°: 180°, 361 beams, 0.05-30 m), ``depth_camera_87`` (an Intel RealSense
 D435-class depth camera, 87° horizontal, its 424-column mode projected to a scan, 0.2-10 m).
 """
@@ -179,6 +180,11 @@ LIDAR_PRESETS: dict[str, dict[str, Any]] = {
     # which jackal_description puts 0.120 m ahead of base_link), facing forward.
     "jackal_ust10": dict(num_beams=1081, fov_rad=270.0 * _DEG, min_range_m=0.02, max_range_m=30.0, dropout_as_nan=True,
                          mount_x_m=0.055),
+    # The same UST-10LX on the car of configs/car.yaml (body 0.9 m from 0.2 m behind the rear
+    # axle): on the roof 0.55 m ahead of the rear-axle centre (0.05 m past the front axle,
+    # where small car-like platforms such as F1TENTH carry it), facing forward.
+    "car_ust10": dict(num_beams=1081, fov_rad=270.0 * _DEG, min_range_m=0.02, max_range_m=30.0, dropout_as_nan=True,
+                      mount_x_m=0.55),
     # SICK LMS2xx family at 0.5° resolution: 180° -> 361 beams; 30 m (data sheets: 80 m max,
     # about 30 m at 10 % remission), 0.05 m blind zone (our choice).
     "sick_180": dict(num_beams=361, fov_rad=180.0 * _DEG, min_range_m=0.05, max_range_m=30.0, dropout_as_nan=True),

@@ -304,7 +304,8 @@ def plan_runs(spec: BatchSpec) -> tuple[list[RunSpec], list[WorldSet]]:
         footprint = VehicleBody(footprint_m=spec.footprint_m).footprint_m
     pairs_by_world = load_pairs_file(spec.pairs_file) if spec.pairs_file else {}
     min_clear = spec.min_clearance_m if spec.min_clearance_m is not None else d_s + 0.10
-    sets = [resolve_world_set(w, spec.barn_dir) for w in spec.worlds]
+    sets = [resolve_world_set(w, spec.barn_dir, config=cfg, generated_dir=Path(spec.out_dir) / "worlds")
+            for w in spec.worlds]
     runs: list[RunSpec] = []
     for ws in sets:
         for entry in ws.worlds:
@@ -313,7 +314,8 @@ def plan_runs(spec: BatchSpec) -> tuple[list[RunSpec], list[WorldSet]]:
                 tol = spec.goal_tolerance_m if spec.goal_tolerance_m is not None else BARN_GOAL_RADIUS_M
             else:
                 tol = spec.goal_tolerance_m if spec.goal_tolerance_m is not None else 0.5
-                named = pairs_by_world.get(entry.name) or pairs_by_world.get(Path(entry.path).name)
+                named = (pairs_by_world.get(entry.name) or pairs_by_world.get(Path(entry.path).name)
+                         or ws.pairs.get(entry.name))
                 if named is not None:
                     pairs = named
                 else:

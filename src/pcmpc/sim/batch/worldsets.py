@@ -9,10 +9,12 @@ its own):
 * a folder: its ``*.npy`` (BARN grids), ``*.yaml``/``*.yml`` worlds (map_server or
   primitive; other YAML files are ignored) and ``*.world`` files;
 * a glob pattern or a single file of any format :func:`pcmpc.sim.worlds.load_world` reads
-  (SDF is loaded with ``missing_models="skip"`` and ``unsupported_geometry="skip"``).
+  (SDF is loaded with ``missing_models="skip"`` and ``unsupported_geometry="skip"``);
+* ``car:A-B`` / ``car:KIND:A-B``: car-like scenarios (corridors, a turn, an S-bend, an
+  offset gap) generated for the batch's car, each with its start/goal (:mod:`.carset`).
 
 Start/goal pairs: BARN worlds use the benchmark's own pair (start (-2.25, 3.0) heading +y,
-goal 10 m ahead along +y); other worlds take the pairs of a pairs file (YAML, see
+goal 10 m ahead along +y); ``car:`` worlds their own; other worlds take the pairs of a pairs file (YAML, see
 :func:`load_pairs_file`) or pairs sampled with a seed in known free space
 (:func:`sample_start_goal_pairs`: clearance, separation, connected at the controller's
 d_s).
@@ -29,7 +31,7 @@ import re
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any, Mapping, Sequence
 
 import numpy as np
 import yaml
@@ -93,11 +95,14 @@ class WorldEntry:
 
 @dataclass(frozen=True)
 class WorldSet:
-    """The worlds of one positional argument (summarised together)."""
+    """The worlds of one positional argument (summarised together), with the pairs the
+    set brings for its worlds, if any."""
 
     name: str
     worlds: tuple[WorldEntry, ...]
     skipped: tuple[str, ...] = ()
+    #: start/goal pairs that come with the set (world name -> pairs; the ``car:`` set's)
+    pairs: Mapping[str, tuple[StartGoal, ...]] = dataclasses.field(default_factory=dict)
 
 
 _WORLD_CACHE: dict[tuple[str, str], Any] = {}
@@ -154,7 +159,7 @@ def _entry(p: Path, kind: str) -> WorldEntry:
     return WorldEntry(name=name, path=str(p.resolve()), kind=kind, barn_index=idx, barn_dir=barn_dir)
 
 
-def _parse_indices(text: str) -> list[int]:
+def parse_indices(text: str) -> list[int]:
     out: list[int] = []
     for part in text.split(","):
         part = part.strip()
@@ -173,11 +178,20 @@ def _parse_indices(text: str) -> list[int]:
     return sorted(set(out))
 
 
-def resolve_world_set(spec: str, barn_dir: str | Path | None = None) -> WorldSet:
-    """Resolve one world-set argument (module docstring) to its world files.
+def resolve_world_set(spec: str, barn_dir: str | Path | None = None, *, config=None,
+                      generated_dir: str | Path | None = None) -> WorldSet:
+    """Resolve one world-set argument (module docstring) to its world files. ``config``
+    (a ControllerConfig) and ``generated_dir`` serve generated sets (``car:``,
+    :mod:`.carset`: derived for the configuration's car, written under the folder).
 
     Raises ValueError when nothing matches."""
     spec = str(spec)
+    if spec.startswith("car:"):
+        from .carset import car_world_set
+
+        if config is None:
+            raise ValueError(f"{spec}: a car: set is derived for a controller configuration; none was given")
+        return car_world_set(spec, config, generated_dir)
     if spec.startswith("barn:"):
         body = spec[len("barn:") :]
         folder = Path(barn_dir) if barn_dir is not None else default_barn_dir()
@@ -188,7 +202,7 @@ def resolve_world_set(spec: str, barn_dir: str | Path | None = None) -> WorldSet
         if not grid_dir.is_dir():
             raise ValueError(f"{spec}: BARN folder {folder} not found (give barn:A-B@FOLDER or set PCMPC_BARN_DIR)")
         worlds, skipped = [], []
-        for i in _parse_indices(body):
+        for i in parse_indices(body):
             f = grid_dir / f"grid_{i}.npy"
             if f.is_file():
                 worlds.append(WorldEntry(f"barn_{i}", str(f.resolve()), "barn", i, str(folder.resolve())))
