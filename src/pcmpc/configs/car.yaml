@@ -43,8 +43,6 @@ perception:
     # it about the rear axle, hypot(0.7, 0.2) = 0.73 m, covers the apex plus d_u
     # (0.55 + 0.15 m). Backwards the car cannot go (speed_min_mps 0).
     self_radius_m: 0.73
-cost_to_go:
-  heading_weight: 50.0            # as jackal.yaml: the terminal heading term of pcmpc.ground_terminal
 solver:
   initial_penalty: 10000.0        # as ground_robot.yaml (goals 10 m away)
   time_budget_s: 0.05
