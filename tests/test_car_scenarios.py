@@ -153,3 +153,62 @@ def test_car_world_set_brings_its_pairs(tmp_path):
             plan_runs(BatchSpec(worlds=[bad], plant="ackermann", config="car", out_dir=tmp_path))
     with pytest.raises(ValueError, match="model.kind"):
         plan_runs(BatchSpec(worlds=["car:0"], plant="ackermann", config="ground_robot", out_dir=tmp_path))
+
+
+def test_closed_loop_car_through_an_offset_gap(tmp_path):
+    # One short car-like run, as `pcmpc bench-worlds car:gap:1 --plant ackermann --config car
+    # --planner gap` runs it (car_ust10 lidar, noise-free; the config's footprint as the
+    # collision body): the straight line is blocked, so the car has to steer out and back.
+    from pcmpc.cli.bench_worlds import config_footprint
+    from pcmpc.sim.batch import execute_run
+    from pcmpc.sim.lidar import LIDAR_PRESETS
+
+    spec = BatchSpec(worlds=["car:gap:1"], plant="ackermann", config="car", planner="gap", duration_s=30.0,
+                     lidar=dict(LIDAR_PRESETS["car_ust10"]), footprint_m=config_footprint("car"), out_dir=tmp_path)
+    (run,), _ = plan_runs(spec)
+    rec = execute_run(run)
+    assert rec["outcome"] == "success" and rec["collisions"] == 0, (rec["outcome"], rec["final_position_m"])
+    # The rectangle lies inside the covering circles, which the solver keeps d_s = 0.10 m
+    # from the cloud at every predicted step: less 5 mm of solver violation (the IPOPT
+    # agreement bound), 5 mm for walls between reduced cloud points (1 cm spacing) and
+    # 1 cm for the plant's lags and servo between the model's samples: >= 0.08 m
+    # (measured 0.140 m).
+    assert rec["min_static_clearance_m"] >= 0.08
+    assert rec["time_s"] < 20.0  # reached in 12.2 s of simulated time (path ~9.5 m)
+
+
+def test_forward_only_planner_leaves_forward(car):
+    # At the start of a narrow L-turn the car's forward lidar (car_ust10, 270 deg) does not
+    # see the walls beside and behind its rear axle: the planner counts them free, and its
+    # shortest route to the goal around the corner leaves backwards through them. With
+    # forward_only (the car's setting, specs._car_planner_options) every route cell lies
+    # ahead of the rear axle (to one cell).
+    from pcmpc.sim.lidar import LIDAR_PRESETS, Lidar, LidarConfig
+    from pcmpc.sim.local_planner import GapSubgoalPlanner, PlannerConfig, ScanRecorder
+
+    _, shape = car
+    sc = car_scenario("turn", 0, shape)
+    world = sc.world()
+    routes = {}
+    for forward in (False, True):
+        rec = ScanRecorder(Lidar(LidarConfig(**LIDAR_PRESETS["car_ust10"])))
+        planner = GapSubgoalPlanner([*sc.goal_m, 0.0], rec, PlannerConfig(forward_only=forward))
+        rec.scan(world, np.zeros(3), 0.0)
+        planner(0.0, np.zeros(3))
+        routes[forward] = planner.route_m
+    assert routes[False][1:, 0].min() < -0.3  # the unseen way out behind the car
+    assert routes[True][1:, 0].min() >= -0.05 - 1e-9
+    with pytest.raises(ValueError, match="planner.forward_only"):
+        PlannerConfig(forward_only="yes")
+
+
+def test_car_planner_settings_are_the_cars_only(tmp_path):
+    car_runs, _ = plan_runs(BatchSpec(worlds=["car:gap:0"], plant="ackermann", config="car", planner="gap",
+                                      out_dir=tmp_path))
+    p = car_runs[0].planner
+    assert p["forward_only"] is True and p["lookahead_m"] == pytest.approx(0.7)  # 0.7 R_min, R_min = 1 m
+    jackal_runs, _ = plan_runs(BatchSpec(worlds=[car_runs[0].world.path], plant="diff_drive", config="jackal",
+                                         planner="gap", pairs_file=None, num_pairs=1, out_dir=tmp_path))
+    q = jackal_runs[0].planner
+    # The PlannerConfig defaults, as before, and no new field in the run's key.
+    assert "forward_only" not in q and q["lookahead_m"] == 1.5

@@ -206,7 +206,10 @@ class PlannerConfig:
     planner then remembers a tabu disc of ``tabu_radius_m`` on its route ``tabu_ahead_m``
     ahead of the vehicle (where the backup controller refused to go: a gap narrower than
     d_s, a local minimum), blocked in every later plan; at most ``max_tabu`` are kept
-    (oldest dropped).
+    (oldest dropped). forward_only: for a base that cannot reverse (a car): the cells behind
+    the vehicle (body x below minus one cell, heading of the last scan) are blocked, so the
+    route leaves forward instead of through the unseen wedge behind a forward lidar, where
+    the walls the car just passed count as free (default off).
     """
 
     inflation_m: float = 0.30
@@ -223,8 +226,12 @@ class PlannerConfig:
     tabu_radius_m: float = 0.3
     tabu_ahead_m: float = 0.6
     max_tabu: int = 32
+    forward_only: bool = False
 
     def __post_init__(self) -> None:
+        if not isinstance(self.forward_only, (bool, np.bool_)):
+            raise ValueError(f"planner.forward_only must be true or false, got {self.forward_only!r}")
+        object.__setattr__(self, "forward_only", bool(self.forward_only))
         for name in ("inflation_m", "window_m", "resolution_m", "lookahead_m", "clearance_band_m", "goal_radius_m",
                      "stall_distance_m", "tabu_radius_m", "tabu_ahead_m"):
             v = float(getattr(self, name))
@@ -341,6 +348,10 @@ class GapSubgoalPlanner:
         for c in self.tabu_m:
             near = np.linalg.norm(cells - c, axis=1) < cfg.tabu_radius_m
             blocked |= near.reshape(n, n)
+        if cfg.forward_only:
+            yaw = self._rec.last_yaw_rad
+            along = self._offsets @ np.array([math.cos(yaw), math.sin(yaw)])
+            blocked |= (along < -res).reshape(n, n)
         excess = np.clip(1.0 - (dist - cfg.inflation_m) / cfg.clearance_band_m, 0.0, 1.0)
         weight = (1.0 + cfg.clearance_weight * np.where(np.isfinite(dist), excess, 0.0)).reshape(n, n)
         # Sources: the goal cell if inside the window, else the free border cells.

@@ -293,8 +293,12 @@ def plan_runs(spec: BatchSpec) -> tuple[list[RunSpec], list[WorldSet]]:
         # planner's free space is no longer a superset of the solver's and BARN's 0.37 m
         # passages lose their route (439 no-route steps on the 30 worlds, against 13).
         opts = {"inflation_m": d_s + cfg.footprint.half_width_m, "cruise_speed_mps": 0.8, "goal_radius_m": 1.0}
+        opts.update(_car_planner_options(cfg))
         opts.update(dict(spec.planner_options))
         planner_dict = dataclasses.asdict(PlannerConfig(**opts))
+        if not planner_dict["forward_only"]:
+            # Off is the old behaviour: left out, so the keys of earlier runs stay valid.
+            del planner_dict["forward_only"]
     baselines = {c: _baseline_dict(c, spec.baseline_options.get(c, {})) for c in spec.controllers
                  if c not in ("pcmpc", "pcmpc_filter")}
     footprint = None
@@ -342,6 +346,31 @@ def plan_runs(spec: BatchSpec) -> tuple[list[RunSpec], list[WorldSet]]:
                             )
                         )
     return runs, sets
+
+
+#: the car's sub-goal lookahead in units of its R_min (see _car_planner_options)
+CAR_LOOKAHEAD_PER_RADIUS = 0.7
+
+
+def _car_planner_options(cfg: ControllerConfig) -> dict:
+    """The gap planner's settings for a car-like configuration (model.kind ackermann; {}
+    for the others, whose runs stay as they were). docs/results_ground.md, "Car-like
+    scenario set":
+
+    * forward_only when the speed box has no reverse: the walls a forward lidar just
+      passed lie in its blind wedge, count as free for the planner, and its shortest
+      route left backwards through them, a route the car cannot start (it stood still);
+    * lookahead 0.7 R_min instead of 1.5 m: the position cost pulls the rear axle towards
+      the sub-goal, i.e. along the chord to a point lookahead l ahead on a route bending
+      at radius R, which cuts inside the route by up to l^2 / (8 R): 0.28 m for 1.5 m at
+      R_min = 1 m, the 0.22-0.27 m drift to the corridor's inner side that left the car no
+      room for its arc in the narrow turns, and 0.06 m for 0.7 R_min."""
+    from ...config import ModelKind
+
+    if cfg.model.kind is not ModelKind.ACKERMANN:
+        return {}
+    a = cfg.model.ackermann
+    return {"forward_only": a.speed_min_mps >= 0.0, "lookahead_m": CAR_LOOKAHEAD_PER_RADIUS * a.min_turning_radius_m}
 
 
 def _baseline_dict(name: str, options: Mapping[str, Any]) -> dict:
