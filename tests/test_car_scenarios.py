@@ -172,9 +172,9 @@ def test_closed_loop_car_through_an_offset_gap(tmp_path):
     # from the cloud at every predicted step: less 5 mm of solver violation (the IPOPT
     # agreement bound), 5 mm for walls between reduced cloud points (1 cm spacing) and
     # 1 cm for the plant's lags and servo between the model's samples: >= 0.08 m
-    # (measured 0.140 m).
+    # (measured 0.234 m).
     assert rec["min_static_clearance_m"] >= 0.08
-    assert rec["time_s"] < 20.0  # reached in 12.2 s of simulated time (path ~9.5 m)
+    assert rec["time_s"] < 20.0  # reached in 15.3 s of simulated time (path ~9.5 m)
 
 
 def test_forward_only_planner_leaves_forward(car):
