@@ -2,6 +2,7 @@
 set of bench-worlds): derived widths, feasibility of every generated scenario for the car
 of configs/car.yaml, determinism per seed, bad input."""
 
+import json
 import math
 
 import numpy as np
@@ -212,3 +213,27 @@ def test_car_planner_settings_are_the_cars_only(tmp_path):
     q = jackal_runs[0].planner
     # The PlannerConfig defaults, as before, and no new field in the run's key.
     assert "forward_only" not in q and q["lookahead_m"] == 1.5
+
+
+def test_cli_car_set_with_the_car_defaults(tmp_path, capsys):
+    # `pcmpc bench-worlds car:corridor:0 --plant ackermann --config car`: the car's lidar
+    # (car_ust10) and its footprint polygon are the ackermann plant's auto choices.
+    from argparse import Namespace
+
+    from pcmpc.cli import main
+    from pcmpc.cli.bench_worlds import config_footprint, lidar_fields
+
+    ns = Namespace(plant="ackermann", lidar="auto", lidar_fov_deg=None, lidar_beams=None, lidar_range=None,
+                   lidar_offset_m=None, lidar_noise=None)
+    f = lidar_fields(ns)
+    assert f["num_beams"] == 1081 and f["mount_x_m"] == 0.55
+    cfg, _ = resolve_config("car")
+    assert config_footprint("car") == tuple(tuple(v) for v in cfg.footprint.vertices_m)
+    assert config_footprint("ground_robot") is None  # a circle footprint: the disc
+    argv = ["bench-worlds", "car:corridor:0", "--plant", "ackermann", "--config", "car", "--out", str(tmp_path),
+            "--workers", "1", "--no-progress", "--duration", "30"]
+    assert main(argv) == 0
+    out = capsys.readouterr().out
+    assert "| car_corridor | ackermann | pcmpc | none | car | 1 | 1/1 (100 %) | 0/1 (0 %) |" in out
+    rec = json.loads((tmp_path / "results.jsonl").read_text().splitlines()[0])
+    assert rec["footprint_m"] == [list(v) for v in cfg.footprint.vertices_m] and rec["outcome"] == "success"
