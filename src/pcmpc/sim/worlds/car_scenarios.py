@@ -13,15 +13,15 @@ allows and no narrower:
   W_turn (:func:`~.car_geometry.turn_width_min_m`) plus a band.
 * ``s_bend``: a Z/S corridor, two opposite 90° turns joined by a leg of 2R + 0.5 ..
   2R + 2.5 m; width W_turn plus a band.
-* ``gap``: a room 12-16 m long with a wall across it; the gap in the wall (the straight
+* ``gap``: a room (the goal 8-11 m ahead) with a wall across it; the gap in the wall (the straight
   passage width :func:`~.car_geometry.passage_width_min_m` plus a band) is offset from
   the start-goal line by at least its half-width plus the car's lateral extent plus d_s
   plus 0.1 m, so the straight line is blocked and the car must steer twice.
 
 Bands, by ``seed % 3``: narrow (the derived minimum + 0.05-0.12 m), medium, wide (see
 :data:`_BANDS_M`). Walls are 0.1 m polygons (0.15 m for the gap wall); starts are at rest,
-heading along the first leg, the rear axle on the centre line, the car's rear 0.8 m and
-more clear of the end cap; goals lie on the last leg's centre line 1.5 m before its cap.
+heading along the first leg, the rear axle on the centre line 0.8 m ahead of the end cap
+(the car's rear 0.6 m); goals lie on the last leg's centre line 1.5 m before its cap.
 
 A scenario is data: :meth:`CarScenario.to_yaml_dict` is a primitive YAML world
 (:mod:`.primitives`; the ``start``, ``goal``, ``yaw`` and ``car_scenario`` keys ride along
