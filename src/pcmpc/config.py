@@ -552,7 +552,7 @@ class MultiStartConfig:
       already solved this step, it is dropped (it slides into that solution's basin), else
       its solve continues from there (>= 0; 0: every detour runs its full solve). Omni
       only. Default 8: see docs/design.md ("Multi-start", screening).
-    escape_starts: omni, with moving obstacles, when the warm start's solution is unsafe:
+    escape_starts: omni, with moving obstacles, when no other start's solution is safe:
       this many more starts, constant full-speed inputs toward the input box's corners (4)
       or evenly spaced bearings on its boundary (pcmpc.multistart.escape_starts), screened
       like the detours, beyond max_starts, within the step's time budget (>= 0; 0: off).

@@ -431,7 +431,8 @@ def escape_starts(problem: Problem, count: int, z_mps: np.ndarray) -> list[Start
     MultiStart.solve): from a person walking at the vehicle faster than it can flee
     straight back, the shifted warm start stays in the basin of fleeing straight back (the
     least-violation plan over the horizon until the person closes in), where a flight
-    sideways along a corner of the box gets out of the person's way."""
+    sideways along a corner of the box gets out of the person's way. Run only when no
+    start solved before them (warm, brake, detours) gave a safe solution."""
     lo, hi = problem.input_box()
     out = []
     for a in range(count):
@@ -647,16 +648,21 @@ class MultiStart:
             if float(np.abs(brake.inputs_mps - starts[0].inputs_mps).max(initial=0.0)) > 1e-6:
                 pending = [brake] + detours
         pending = pending[: cfg.max_starts - 1]
-        if cfg.escape_starts and problem.moving_m.shape[1] and not problem.config.model.is_ground \
-                and any(k > 0.0 for k in keys[0]):
-            pending = pending + escape_starts(problem, cfg.escape_starts, starts[0].inputs_mps[:, 2])
-            if screen is None:
-                screen = self._screen_settings(solver, problem)
         for st in pending:
             if budget is not None and time.perf_counter() - t0 >= budget:
                 break
             if run(st):
                 starts.append(st)
+        if cfg.escape_starts and problem.moving_m.shape[1] and not problem.config.model.is_ground \
+                and all(any(k > 0.0 for k in key) for key in keys):
+            # Nothing solved so far is safe, with people about: the escapes (see escape_starts).
+            if screen is None:
+                screen = self._screen_settings(solver, problem)
+            for st in escape_starts(problem, cfg.escape_starts, starts[0].inputs_mps[:, 2]):
+                if budget is not None and time.perf_counter() - t0 >= budget:
+                    break
+                if run(st):
+                    starts.append(st)
         chosen, held = self._select(results, sides, keys, ranks_better)
         if blocking.blocked and sides[chosen] != 0:
             self._side = sides[chosen]
