@@ -62,6 +62,10 @@ def test_escape_starts_are_full_speed_flights_toward_the_corners_of_the_box():
         assert np.all(u[:, :2] == u[0, :2])  # constant over the horizon
         assert np.allclose(np.abs(u[0, :2]), [hi[0], hi[1]])  # the box's corners (symmetric box)
         assert np.array_equal(u[:, 2], z)
+    # Ordered by alignment with the direction the warm solution flies: fleeing straight
+    # back (-x), the two corners on that side come first.
+    two = escape_starts(prob, 2, z, np.array([-0.9, 0.05]))
+    assert [tuple(np.sign(s.inputs_mps[0, :2])) for s in two] == [(-1.0, 1.0), (-1.0, -1.0)]
     eight = escape_starts(prob, 8, z)
     on_axis = [s for s in eight if np.isclose(np.min(np.abs(s.inputs_mps[0, :2])), 0.0, atol=1e-12)]
     assert len(on_axis) == 4  # and the four axes at full speed
@@ -76,10 +80,11 @@ def test_escape_starts_are_full_speed_flights_toward_the_corners_of_the_box():
     ([[1.54, -0.61], [1.55, 0.09], [1.47, 0.99]], 1.42),
     ([[1.11, -0.91], [1.18, -0.86], [1.31, 0.28]], 1.25),
 ])
-def test_escape_starts_get_out_of_the_way_of_people_faster_than_the_vehicle(centres, speed):
+@pytest.mark.parametrize("escapes", [2, 4])
+def test_escape_starts_get_out_of_the_way_of_people_faster_than_the_vehicle(centres, speed, escapes):
     prob, depth = _walkers(centres, [-speed, 0.0])
     without, rep0 = _solve(prob, depth, 0)
-    with_, rep = _solve(prob, depth, 4)
+    with_, rep = _solve(prob, depth, escapes)
     assert "escape" not in rep0.kinds and "escape" in rep.kinds
     assert rep.kinds[rep.chosen] == "escape"
     # The warm start's minimum flees straight back and is caught; the escape's goes aside.

@@ -553,17 +553,19 @@ class MultiStartConfig:
       its solve continues from there (>= 0; 0: every detour runs its full solve). Omni
       only. Default 8: see docs/design.md ("Multi-start", screening).
     escape_starts: omni, with moving obstacles, when no other start's solution is safe:
-      this many more starts, constant full-speed inputs toward the input box's corners (4)
-      or evenly spaced bearings on its boundary (pcmpc.multistart.escape_starts), screened
+      this many more starts, constant full-speed inputs toward the input box's corners
+      (more than 4: evenly spaced bearings on its boundary), those best aligned with the
+      direction the warm solution flies first (pcmpc.multistart.escape_starts), screened
       like the detours, beyond max_starts, within the step's time budget (>= 0; 0: off).
-      Default 4: see docs/design.md ("Multi-start", escape starts).
+      Default 2 (the two corners on the side it flees to): see docs/design.md
+      ("Multi-start", escape starts).
     """
 
     enabled: bool = True
     max_starts: int = 4
     hysteresis_relative: float = 0.05
     screen_iterations: int = 8
-    escape_starts: int = 4
+    escape_starts: int = 2
 
     def __post_init__(self) -> None:
         o = "multistart"

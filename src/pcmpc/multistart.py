@@ -423,25 +423,37 @@ def detour_starts(problem: Problem, paths, z_mps: np.ndarray) -> list[Start]:
     return out
 
 
-def escape_starts(problem: Problem, count: int, z_mps: np.ndarray) -> list[Start]:
-    """``count`` constant inputs at full speed on the boundary of the input box, at the
-    bearings pi/4 + 2 pi a / count (4: the box's corners, its fastest directions; 8: the
-    corners and the axes), (N, 3) each, z inputs z_mps (N,) from another start. Omni: run
-    when the step's warm solution is unsafe with moving obstacles about (see
-    MultiStart.solve): from a person walking at the vehicle faster than it can flee
-    straight back, the shifted warm start stays in the basin of fleeing straight back (the
-    least-violation plan over the horizon until the person closes in), where a flight
-    sideways along a corner of the box gets out of the person's way. Run only when no
-    start solved before them (warm, brake, detours) gave a safe solution."""
+def escape_starts(problem: Problem, count: int, z_mps: np.ndarray, away_mps: np.ndarray | None = None) -> list[Start]:
+    """``count`` constant inputs at full speed on the boundary of the input box, (N, 3)
+    each, z inputs z_mps (N,) from another start. The candidates are the bearings
+    pi/4 + 2 pi a / n, n = max(count, 4) (4: the box's corners, its fastest directions;
+    8: the corners and the axes), ordered by their alignment with away_mps (2,) (the
+    direction the warm solution flies; None or 0: in bearing order), the first ``count``
+    returned.
+
+    Omni, run when no start solved before them (warm, brake, detours) gave a safe solution
+    with moving obstacles about (see MultiStart.solve): from a person walking at the
+    vehicle faster than it can fly straight back, the shifted warm start stays in the
+    basin of fleeing straight back (the least-violation plan over the horizon until the
+    person closes in), where a flight sideways along a corner of the box gets out of the
+    person's way; the two corners on the side it flees to come first."""
     lo, hi = problem.input_box()
-    out = []
-    for a in range(count):
-        ang = 0.25 * math.pi + 2.0 * math.pi * a / count
+    n = max(int(count), 4)
+    cand = []
+    for a in range(n):
+        ang = 0.25 * math.pi + 2.0 * math.pi * a / n
         c, s = math.cos(ang), math.sin(ang)
         scale = 1.0 / max(abs(c), abs(s))
+        cand.append((min(max(c * scale * (hi[0] if c >= 0 else -lo[0]), lo[0]), hi[0]),
+                     min(max(s * scale * (hi[1] if s >= 0 else -lo[1]), lo[1]), hi[1])))
+    if away_mps is not None and float(np.hypot(away_mps[0], away_mps[1])) > 1e-9:
+        order = sorted(range(n), key=lambda a: -(cand[a][0] * away_mps[0] + cand[a][1] * away_mps[1]))
+        cand = [cand[a] for a in order]
+    out = []
+    for ux, uy in cand[:count]:
         u = np.empty((z_mps.shape[0], 3))
-        u[:, 0] = min(max(c * scale * (hi[0] if c >= 0 else -lo[0]), lo[0]), hi[0])
-        u[:, 1] = min(max(s * scale * (hi[1] if s >= 0 else -lo[1]), lo[1]), hi[1])
+        u[:, 0] = ux
+        u[:, 1] = uy
         u[:, 2] = z_mps
         out.append(Start("escape", u))
     return out
@@ -658,7 +670,8 @@ class MultiStart:
             # Nothing solved so far is safe, with people about: the escapes (see escape_starts).
             if screen is None:
                 screen = self._screen_settings(solver, problem)
-            for st in escape_starts(problem, cfg.escape_starts, starts[0].inputs_mps[:, 2]):
+            away = results[0].inputs_mps[:, :2].mean(axis=0) if np.all(np.isfinite(results[0].inputs_mps)) else None
+            for st in escape_starts(problem, cfg.escape_starts, starts[0].inputs_mps[:, 2], away):
                 if budget is not None and time.perf_counter() - t0 >= budget:
                     break
                 if run(st):
