@@ -246,7 +246,7 @@ def figure(results: list[dict], path: str, pedestrians: str) -> None:
     ax.text(d_s, 0.55, " d_s", color="tab:red")
     ax.text(d_s - 0.05, 0.48, "d_s − 5 cm ", color="tab:red", ha="right")
     ax.text(BODY_M, 0.62, " contact\n (body radius)", color="black")
-    ax.set_xlim(0.2, 2.0)
+    ax.set_xlim(0.0, 2.0)
     ax.set_xlabel("minimum clearance of a run, vehicle centre to walker surface (m)")
     ax.set_ylabel("fraction of runs")
     ax.set_title("All people sets, walkers ≤ 1.5 m/s\n(a run that collides ends at the contact)")
@@ -262,7 +262,9 @@ def figure(results: list[dict], path: str, pedestrians: str) -> None:
         log, _ = simulate(world, variant, "kinematic", lidar, start, start, run, seed=seed)
         traj = log.trajectory_m()
         k = int(np.argmin(log.moving_clearance_m[:, 0]))
-        c = log.moving_clearance_m[k, 0] + BODY_M
+        final = np.asarray(log.final_moving_clearance_m, dtype=float)
+        # the state after the last command counts too (a collision run ends in it)
+        c = min(log.moving_clearance_m[k, 0], final[0] if final.size else np.inf) + BODY_M
         bx.plot(traj[:, 0], traj[:, 1], color=colour, lw=2,
                 label=f"vehicle, perception {variant}: min clearance {c:.2f} m, {log.termination.value}")
         pose, _ = walker.poses_at(float(log.time_s[k]))
