@@ -32,6 +32,7 @@ from .models import MotionModel, Trajectory, make_model
 from .ground_terminal import with_ground_terminal
 from .multistart import MultiStart, blocking_clusters, with_cost_to_go
 from .perception import FieldOfView, Measurement, Perception, Pose2D, TrackedObstacle
+from .perception.pipeline import rear_strip_length_m, rear_strip_mask
 from .problem import FIRST_CONSTRAINED_STEP, Problem
 from .solver import PenaltySolver, SolveResult, SolveStatus, Solver
 from .command import (MAX_ANGLE_RAD, MAX_CLOUD_COORDINATE_M, MAX_COORDINATE_M, MAX_SPEED_MPS, MAX_YAW_RATE_RADPS,
@@ -575,11 +576,22 @@ class BackupController:
             structure, recent = young.violations(P, problem.distance_m + cover.radius_m)
             static, predicted = structure, np.maximum(predicted, recent)
         if observed is not None:
-            outside = ~observed(np.ascontiguousarray(P[FIRST_CONSTRAINED_STEP:, :2]))
+            Q = np.ascontiguousarray(P[FIRST_CONSTRAINED_STEP:, :2])
+            outside = ~observed(Q)
+            strip = self._rear_strip_m() if outside.any() else 0.0
+            if strip > 0.0:  # inside the body, behind the origin (perception.pipeline.rear_strip_length_m)
+                outside &= ~rear_strip_mask(Q, strip)
             if outside.any():
                 clearance = problem.unknown_distance_m or self.config.perception.unknown_space.clearance_m
                 unseen = np.where(outside, np.maximum(unseen, clearance), unseen)
         return unseen, static, predicted
+
+    def _rear_strip_m(self) -> float:
+        """perception.pipeline.rear_strip_length_m for this configuration (0 for omni)."""
+        if not self.config.model.is_ground:
+            return 0.0
+        rear = -float(self.config.footprint.covering.offsets_m[:, 0].min(initial=0.0))
+        return rear_strip_length_m(rear, self.config.perception.unknown_space)
 
     def _violation_sums(self, problem: Problem, result: SolveResult, observed,
                         young: "_YoungPoints | None" = None) -> list[float]:

@@ -9,12 +9,10 @@ model:
   velocity_gain: 1.0
   time_constant_s: 0.5            # speed lag (a conservative stand-in for the base's response)
   diff_drive:
-    # Forward only: behind the base is the 270-degree lidar's blind wedge. With reverse
-    # allowed (-0.5) the solver's minimum for a waypoint behind backs up, the side-aware
-    # unknown-space check refuses every prediction outside the sensor's view and the
-    # controller brakes, step after step (776 fallback steps on the 30 BARN worlds, 293
-    # forward only; docs/results_ground.md, where it then stops instead).
-    speed_min_mps: 0.0
+    # Reverse, into space observed before only (behind the base is the 270-degree
+    # lidar's blind wedge): the perception section below; docs/results_ground.md,
+    # "Reverse into the blind wedge".
+    speed_min_mps: -0.5
     speed_max_mps: 1.0            # below the Jackal's 2.0 m/s
     yaw_rate_max_radps: 2.0
 footprint:
@@ -30,6 +28,20 @@ cost_to_go:
   # unicycle's cost; w_h sin^2((theta_N - phi) / 2) prices ending the horizon facing away
   # from it (where nothing blocks the way to it).
   heading_weight: 50.0
+perception:
+  memory:
+    # Long enough to back out the way the base came: a pocket 1.5 m deep entered at the
+    # planner's 0.8 m/s and left at -0.5 m/s is 3.25 s/m x 1.5 m = 5 s, plus the time
+    # spent stopping and turning in it (the default 3 s let the space behind expire).
+    memory_s: 8.0
+  unknown_space:
+    # The OCP gives the rear covering circle (centre 0.127 m behind the origin) no room
+    # behind its place unless memory has seen it: the current disc is 0.127 + d_u
+    # (clearance_m 0.15) and the remembered regions keep no disc; the side-aware check
+    # then lets the origin move inside the body back to the rear circle's centre
+    # (perception.pipeline.rear_strip_length_m).
+    self_radius_m: 0.277
+    remembered_self_discs: false
 solver:
   initial_penalty: 10000.0        # as ground_robot.yaml (goals 10 m away)
   time_budget_s: 0.05

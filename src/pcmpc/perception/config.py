@@ -178,6 +178,16 @@ class UnknownSpaceConfig:
       vehicle, so the solver may plan up to self_radius_m - d_u into unseen space behind
       it: the controller's side-aware check refuses every such prediction (it tests the
       sensor-observed union alone, without the disc), so the vehicle never creeps back.
+    remembered_self_discs: whether each remembered region stays united with the self disc
+      of the pose it was observed from (the OCP's union; the side-aware check never counts
+      a disc). Off, the OCP's union is the sensor-observed union plus the current disc
+      alone: with a footprint whose rear covering circle sits at a distance a behind the
+      origin and self_radius_m = a + clearance_m, no constrained circle centre may then
+      leave the current disc except into sensor-observed space, so the solver cannot plan
+      a reverse into space the check refuses (a past disc reaches self_radius_m behind a
+      past pose: after any small move back the solver may plan further back, the check
+      refuses, and the vehicle brakes, step after step; docs/results_ground.md, "Reverse
+      into the blind wedge").
     cloud_bin_rad: for a point cloud (no beams), the field of view is split into bins this
       wide (rad); a bin's nearest point is its return. Make it at least the cloud's angular
       spacing: a bin between two points is unknown space (0.0087 rad = 0.5 degree: a
@@ -194,6 +204,7 @@ class UnknownSpaceConfig:
     clearance_m: float = 0.15
     cloud_bin_rad: float = 0.0087
     cloud_empty_is_free: bool = False
+    remembered_self_discs: bool = True
 
     def __post_init__(self) -> None:
         o = "unknown_space"
@@ -207,8 +218,9 @@ class UnknownSpaceConfig:
             raise ValueError(f"{o}.cloud_bin_rad must be at most 0.5 rad (bins that wide hide obstacles), "
                              f"got {bin_rad!r}")
         object.__setattr__(self, "cloud_bin_rad", bin_rad)
-        if not isinstance(self.cloud_empty_is_free, bool):
-            raise ValueError(f"{o}.cloud_empty_is_free must be true or false, got {self.cloud_empty_is_free!r}")
+        for name in ("cloud_empty_is_free", "remembered_self_discs"):
+            if not isinstance(getattr(self, name), bool):
+                raise ValueError(f"{o}.{name} must be true or false, got {getattr(self, name)!r}")
         if self.clearance_m <= 0.5 * self.boundary_spacing_m:
             raise ValueError(f"{o}.clearance_m ({self.clearance_m}) must exceed half of {o}.boundary_spacing_m "
                              f"({self.boundary_spacing_m}): points that far apart leave gaps to cross")

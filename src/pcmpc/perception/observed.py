@@ -362,12 +362,19 @@ class ObservedMemory:
             raise ValueError(f"unknown_space must be an UnknownSpaceConfig, got {type(unknown_space).__name__}")
         self.time_jump_tolerance_s = positive_float("time_jump_tolerance_s", time_jump_tolerance_s, allow_zero=True)
         us = self.unknown_space
-        self._key = (us.boundary_spacing_m, us.self_radius_m, us.max_distance_m)
+        # (spacing, the remembered regions' self radius, distance); the current self disc's
+        # radius is us.self_radius_m (or the query's).
+        self._key = (us.boundary_spacing_m, self._member_radius(us.self_radius_m), us.max_distance_m)
         self._members: list[_Member] = []  # retained, oldest first
         self._transient: _Member | None = None  # the newest region
         self._packed: dict = {}  # packed region tables per tuple of member uids
         self._next_uid = 0
         self._last_stamp = -math.inf
+
+    def _member_radius(self, rho: float) -> float:
+        """The self disc a remembered region is united with: rho, or none when
+        unknown_space.remembered_self_discs is off (UnknownSpaceConfig)."""
+        return rho if self.unknown_space.remembered_self_discs else 0.0
 
     def reset(self) -> None:
         """Forget every region."""
@@ -527,15 +534,16 @@ class ObservedMemory:
     # ---- queries -----------------------------------------------------------------------
     def contains(self, points_body: Any, pose_now: Pose2D, self_radius_m: float = 0.0) -> np.ndarray:
         """Which points (P, 2) of the current body frame (body at ``pose_now`` in the
-        odometry frame) are in the union (each region with its self disc, plus the current
-        self disc). (P,) bool."""
+        odometry frame) are in the union (each region with its self disc, unless
+        unknown_space.remembered_self_discs is off, plus the current self disc). (P,) bool."""
         pts = points_2d("points_body", points_body)
         if not isinstance(pose_now, Pose2D):
             raise ValueError(f"pose_now must be a Pose2D, got {type(pose_now).__name__}")
         rho = positive_float("self_radius_m", self_radius_m, allow_zero=True)
         out = (pts[:, 0] ** 2 + pts[:, 1] ** 2) <= rho * rho
+        rho_m = self._member_radius(rho)
         for m in self._all():
-            out |= m.region._contains(m.pose.inverse().compose(pose_now).apply(pts), rho)
+            out |= m.region._contains(m.pose.inverse().compose(pose_now).apply(pts), rho_m)
         return out
 
     def boundary(self, pose_now: Pose2D, spacing_m: float | None = None, self_radius_m: float | None = None,
@@ -554,11 +562,12 @@ class ObservedMemory:
         if not isinstance(pose_now, Pose2D):
             raise ValueError(f"pose_now must be a Pose2D, got {type(pose_now).__name__}")
         s = self._key[0] if spacing_m is None else positive_float("spacing_m", spacing_m)
-        rho = self._key[1] if self_radius_m is None else positive_float("self_radius_m", self_radius_m, allow_zero=True)
+        rho = (self.unknown_space.self_radius_m if self_radius_m is None
+               else positive_float("self_radius_m", self_radius_m, allow_zero=True))
         dmax = self._key[2] if max_distance_m is None else float(max_distance_m)
         if not dmax > 0.0:
             raise ValueError(f"max_distance_m must be > 0, got {max_distance_m!r}")
-        key = (s, rho, dmax)
+        key = (s, self._member_radius(rho), dmax)
         if key != self._key:
             self._rebuild(key, pose_now)
         for m in list(self._members):

@@ -47,7 +47,7 @@ import numba as nb
 import numpy as np
 
 from .clusters import segment_trusted
-from .config import PerceptionConfig, UnknownSpace
+from .config import PerceptionConfig, UnknownSpace, UnknownSpaceConfig
 from .memory import PointMemory
 from .observed import ObservedMemory, ObservedRegion
 from .tracker import Tracker
@@ -142,6 +142,37 @@ def mount_arm_mask(points_body: np.ndarray, arm_m: np.ndarray) -> np.ndarray:
     along = pts @ arm_m  # = t |arm|^2, t in [0, 1] on the arm
     across = np.abs(pts[:, 0] * arm_m[1] - pts[:, 1] * arm_m[0])  # = distance * |arm|
     return (along >= 0.0) & (along <= length2) & (across <= length2)
+
+
+def rear_strip_length_m(rear_offset_m: float, unknown_space: UnknownSpaceConfig) -> float:
+    """How far behind the body origin a predicted origin counts as observed without a
+    sensor having seen it (rear_strip_mask): the distance a (m) of the rearmost covering
+    circle's centre behind the origin, when the OCP gives that circle no room behind its
+    place (unknown_space.remembered_self_discs off and self_radius_m <= a + clearance_m:
+    the current disc shrunk by the clearance is the circle's reach about the origin, so
+    the circle centre can only move back into sensor-observed space); else 0.
+
+    Why it is safe: the strip lies inside the body (the space it occupies now is known
+    free), and a diff-drive origin moves along its heading, a behind the rear circle's
+    centre, so an origin up to a behind the current one means the rear circle's centre
+    moved back by as much, which the OCP allows only into observed space (its unknown-space
+    constraint on every covering circle). Without it, the origin is in the 270-degree
+    scanner's blind wedge whenever the base stands where it arrived by turning: memory
+    holds the space behind the rear but not the wedge between the sensor and the rear
+    circle, which the body covers, and every reverse the OCP allows was refused
+    (docs/results_ground.md, "Reverse into the blind wedge")."""
+    a = max(0.0, float(rear_offset_m))
+    us = unknown_space
+    if a == 0.0 or us.remembered_self_discs or us.self_radius_m > a + us.clearance_m + 1e-9:
+        return 0.0
+    return a
+
+
+def rear_strip_mask(points_body: np.ndarray, length_m: float) -> np.ndarray:
+    """Points (P, 2) of the body frame on the strip behind the origin: -length_m <= x <= 0,
+    |y| <= length_m (see rear_strip_length_m)."""
+    pts = np.asarray(points_body, dtype=float).reshape(-1, 2)
+    return (pts[:, 0] <= 0.0) & (pts[:, 0] >= -length_m) & (np.abs(pts[:, 1]) <= length_m)
 
 
 @dataclass(frozen=True)
