@@ -1,5 +1,5 @@
-"""Reversing a diff-drive base with a 270-degree front lidar (configs/jackal.yaml): into
-space the sensor observed before (now in memory), never into space never seen.
+"""Reversing a diff-drive base with a 270-degree front lidar (configs/jackal.yaml, reverse
+allowed): into space the sensor observed before (now in memory), never into space never seen.
 
 The world is a dead-end corridor 0.84 m wide: the Jackal fits (0.43 m wide, d_s 0.08 m)
 but cannot turn on the spot in it (its covering circles reach 0.377 m, plus d_s). The
@@ -100,12 +100,15 @@ def _clearance(x: float, y: float, yaw: float) -> float:
 
 
 def _drive(start_x: float, legs: list[tuple[float, int]], perception: dict | None = None):
-    """The shipped Jackal configuration (a long solver budget: outcomes do not depend on the
-    machine; ``perception``: sections replaced) in the corridor from (start_x, 0) facing its
+    """The shipped Jackal configuration with reverse allowed (-0.5 m/s; a long solver budget:
+    outcomes do not depend on the machine; ``perception``: sections replaced) in the corridor from (start_x, 0) facing its
     end; each leg (goal x, steps). Returns (x per step, min footprint clearance, predicted
     positions outside the truth per step, statuses)."""
     cfg = load_config(JACKAL)
-    cfg = cfg.replace(solver=dataclasses.replace(cfg.solver, time_budget_s=10.0))
+    # Reverse allowed (jackal.yaml ships forward only, for the BARN numbers; see there).
+    dd = dataclasses.replace(cfg.model.diff_drive, speed_min_mps=-0.5)
+    cfg = cfg.replace(solver=dataclasses.replace(cfg.solver, time_budget_s=10.0),
+                      model=dataclasses.replace(cfg.model, diff_drive=dd))
     if perception:
         cfg = cfg.replace(perception=cfg.perception.replace(**perception))
     ctrl = BackupController(cfg)

@@ -9,10 +9,13 @@ model:
   velocity_gain: 1.0
   time_constant_s: 0.5            # speed lag (a conservative stand-in for the base's response)
   diff_drive:
-    # Reverse, into space observed before only (behind the base is the 270-degree
-    # lidar's blind wedge): the perception section below; docs/results_ground.md,
-    # "Reverse into the blind wedge".
-    speed_min_mps: -0.5
+    # Forward only. Reverse (e.g. -0.5) is safe with the perception section below: it
+    # backs only into space the lidar observed before (behind the base is the 270-degree
+    # scanner's blind wedge), but on the 30 BARN worlds it gains the pinned worlds and
+    # loses as many others, where the base backs toward a waypoint behind and stops at
+    # the edge of what memory has seen (25/30 at -0.1, 22/30 at -0.25; forward only
+    # 26/30; docs/results_ground.md, "Reverse into the blind wedge").
+    speed_min_mps: 0.0
     speed_max_mps: 1.0            # below the Jackal's 2.0 m/s
     yaw_rate_max_radps: 2.0
 footprint:
@@ -39,7 +42,8 @@ perception:
     # behind its place unless memory has seen it: the current disc is 0.127 + d_u
     # (clearance_m 0.15) and the remembered regions keep no disc; the side-aware check
     # then lets the origin move inside the body back to the rear circle's centre
-    # (perception.pipeline.rear_strip_length_m).
+    # (perception.pipeline.rear_strip_length_m). Without this, a reverse planned into a
+    # remembered disc is refused by the check and the base brakes, step after step.
     self_radius_m: 0.277
     remembered_self_discs: false
 solver:
