@@ -183,6 +183,9 @@ def test_rear_strip_only_where_the_ocp_gives_the_rear_circle_no_room():
     cfg = load_config(JACKAL)
     assert BackupController(cfg)._rear_strip_m() == pytest.approx(0.127)
     assert BackupController()._rear_strip_m() == 0.0  # omni: unchanged
+    # ackermann: the origin need not move along its heading (no strip)
+    ack = cfg.replace(model=dataclasses.replace(cfg.model, kind="ackermann"))
+    assert BackupController(ack)._rear_strip_m() == 0.0
 
 
 @pytest.mark.parametrize("seed", range(5))

@@ -587,8 +587,9 @@ class BackupController:
         return unseen, static, predicted
 
     def _rear_strip_m(self) -> float:
-        """perception.pipeline.rear_strip_length_m for this configuration (0 for omni)."""
-        if not self.config.model.is_ground:
+        """perception.pipeline.rear_strip_length_m for this configuration (0 but for
+        diff_drive: the argument needs an origin that moves along its heading)."""
+        if self.config.model.kind is not ModelKind.DIFF_DRIVE:
             return 0.0
         rear = -float(self.config.footprint.covering.offsets_m[:, 0].min(initial=0.0))
         return rear_strip_length_m(rear, self.config.perception.unknown_space)
