@@ -13,7 +13,7 @@ model:
     # backs only into space the lidar observed before (behind the base is the 270-degree
     # scanner's blind wedge), but on the 30 BARN worlds it gains the pinned worlds and
     # loses as many others, where the base backs toward a waypoint behind and stops at
-    # the edge of what memory has seen (25/30 at -0.1, 22/30 at -0.25; forward only
+    # the edge of what memory has seen (25/30 at -0.1, 22/30 at -0.05 and -0.25; forward only
     # 26/30; docs/results_ground.md, "Reverse into the blind wedge").
     speed_min_mps: 0.0
     speed_max_mps: 1.0            # below the Jackal's 2.0 m/s
