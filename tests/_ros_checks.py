@@ -868,7 +868,14 @@ def filter_stops_on_a_stale_command(rec, fs):
     # a period absorbs their delivery order).
     out = np.array([r[2:8] for r in _rows_in(rec, "out", "f_cmd_stopped", 0.0) if r[0] >= t_stop + 0.5 * period])
     assert len(out) >= 4 and not np.any(out), out
-    assert rec["node_log"].count("stopping: no command for") == 1, rec["node_log"][-2000:]  # once per episode
+    # Once per episode, not per tick. A stamped command can be found stale by its header
+    # stamp first (the stamp is older than the receipt by the delivery lag, so on a loaded
+    # machine its age passes the timeout a tick earlier) and then by its receipt: one line
+    # for each reason at most.
+    log = rec["node_log"]
+    by_receipt = log.count("stopping: no command for")
+    by_stamp = log.count("stopping: command header stamp is") if fs.stamped else 0
+    assert by_receipt <= 1 and by_stamp <= 1 and by_receipt + by_stamp >= 1, log[-2000:]
 
 
 def filter_stops_on_old_stamps(rec, fs):
