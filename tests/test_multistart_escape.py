@@ -24,7 +24,7 @@ FLEE = np.tile([-1.0, 0.0, 0.0], (N, 1))  # the warm start: straight back at ful
 _SOLVER = PenaltySolver(CFG.solver, N, model=CFG.model)
 
 
-def _walkers(centres, velocity):
+def _walkers(centres, velocity, unknown_m=None):
     """Problem of a vehicle flying back at 0.8 m/s from people walking at `velocity`,
     and an independent violation sum: the predicted positions' depth inside d_s + radius
     of each person's true (constant-velocity) position, summed over steps 1..N (m)."""
@@ -32,7 +32,9 @@ def _walkers(centres, velocity):
     t = T * np.arange(N + 1)
     M = c0[None] + t[:, None, None] * np.asarray(velocity, dtype=float)[None, None]
     D = np.full((N + 1, c0.shape[0]), D_WALKER)
-    prob = Problem.build(CFG, [-0.8, 0.0, 0.0], [0, 0, 0], np.zeros((0, 2)), moving_m=M, moving_distance_m=D)
+    unknown = {} if unknown_m is None else {"unknown_m": unknown_m, "unknown_distance_m": 0.15}
+    prob = Problem.build(CFG, [-0.8, 0.0, 0.0], [0, 0, 0], np.zeros((0, 2)), moving_m=M, moving_distance_m=D,
+                         **unknown)
 
     def depth(result):
         P = prob.predict(result.inputs_mps)[0][:, :2]
@@ -103,6 +105,13 @@ def test_escape_starts_run_only_with_people_about_and_an_unsafe_warm_solution():
     brake = BackupController(CFG).fallback_inputs(prob_s.velocity_mps)
     ms.solve(_SOLVER, prob_s, FLEE, brake, None, lambda r: [0.0, r.max_violation_m, 0.0], _ranks_better)
     assert "escape" not in ms.last_report.kinds
+    # Unseen space within reach (a partial field of view: the boundary of what was
+    # observed, 1.5 m behind the vehicle): the same unsafe instance runs no escape start.
+    behind = np.column_stack((np.full(9, -1.5), np.linspace(-1.0, 1.0, 9)))
+    prob_u, depth_u = _walkers([[1.54, -0.61], [1.55, 0.09], [1.47, 0.99]], [-1.42, 0.0], unknown_m=behind)
+    assert prob_u.unknown_m.shape[0] > 0
+    _, rep = _solve(prob_u, depth_u, 4)
+    assert "escape" not in rep.kinds and len(rep.kinds) >= 2  # the warm and the brake start ran
 
 
 @pytest.mark.parametrize("value", [-1, 1.5, "four", None])

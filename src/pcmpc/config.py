@@ -552,7 +552,8 @@ class MultiStartConfig:
       already solved this step, it is dropped (it slides into that solution's basin), else
       its solve continues from there (>= 0; 0: every detour runs its full solve). Omni
       only. Default 8: see docs/design.md ("Multi-start", screening).
-    escape_starts: omni, with moving obstacles, when no other start's solution is safe:
+    escape_starts: omni, with moving obstacles and no unseen space within reach, when no
+      other start's solution is safe:
       this many more starts, constant full-speed inputs toward the input box's corners
       (more than 4: evenly spaced bearings on its boundary), those best aligned with the
       direction the warm solution flies first (pcmpc.multistart.escape_starts), screened

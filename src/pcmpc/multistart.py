@@ -436,7 +436,12 @@ def escape_starts(problem: Problem, count: int, z_mps: np.ndarray, away_mps: np.
     vehicle faster than it can fly straight back, the shifted warm start stays in the
     basin of fleeing straight back (the least-violation plan over the horizon until the
     person closes in), where a flight sideways along a corner of the box gets out of the
-    person's way; the two corners on the side it flees to come first."""
+    person's way; the two corners on the side it flees to come first. Not with unseen
+    space within reach (the problem's unknown_m): a full-speed flight along the edge of a
+    partial field of view reaches what lies just outside it (the unknown-space clearance is
+    smaller than d_s, docs/design.md); in the safety campaign's worlds the escapes added
+    14 runs with contact against 6 with a partial field of view, 6 against 6 at 360
+    degrees (400 paired runs)."""
     lo, hi = problem.input_box()
     n = max(int(count), 4)
     cand = []
@@ -666,8 +671,9 @@ class MultiStart:
             if run(st):
                 starts.append(st)
         if cfg.escape_starts and problem.moving_m.shape[1] and not problem.config.model.is_ground \
-                and all(any(k > 0.0 for k in key) for key in keys):
-            # Nothing solved so far is safe, with people about: the escapes (see escape_starts).
+                and problem.unknown_m.shape[0] == 0 and all(any(k > 0.0 for k in key) for key in keys):
+            # Nothing solved so far is safe, with people about and no unseen space within
+            # reach: the escapes (see escape_starts).
             if screen is None:
                 screen = self._screen_settings(solver, problem)
             away = results[0].inputs_mps[:, :2].mean(axis=0) if np.all(np.isfinite(results[0].inputs_mps)) else None
