@@ -173,11 +173,17 @@ def _corridor(rng, seed, shape):
     return _corridor_walls(centre, w), (length, 0.0), [Segment(length)], w, w_min, math.inf
 
 
-def _turn(rng, seed, shape):
+def _bend(rng, seed, shape):
+    """(minimum width, width, turning radius, side) of a corridor that turns (the turn and
+    the S-bend): the width W_turn plus a band, the radius that width admits best, and a
+    random side (+1 left), drawn in that order."""
     w_min, _ = turn_width_min_m(shape)
     w = w_min + _band(rng, seed)
-    r = best_turn_radius_m(shape, w)
-    side = float(rng.choice((-1.0, 1.0)))
+    return w_min, w, best_turn_radius_m(shape, w), float(rng.choice((-1.0, 1.0)))
+
+
+def _turn(rng, seed, shape):
+    w_min, w, r, side = _bend(rng, seed, shape)
     a, b = (float(v) for v in rng.uniform(r + 2.0, r + 5.0, size=2))
     centre = _extended([(0.0, 0.0), (a, 0.0), (a, side * b)], _BEHIND_START_M, _BEYOND_GOAL_M)
     segs = [Segment(a - r), Segment.arc(r, side * math.pi / 2), Segment(b - r)]
@@ -185,10 +191,7 @@ def _turn(rng, seed, shape):
 
 
 def _s_bend(rng, seed, shape):
-    w_min, _ = turn_width_min_m(shape)
-    w = w_min + _band(rng, seed)
-    r = best_turn_radius_m(shape, w)
-    side = float(rng.choice((-1.0, 1.0)))
+    w_min, w, r, side = _bend(rng, seed, shape)
     a, c = (float(v) for v in rng.uniform(r + 2.0, r + 4.0, size=2))
     b = float(rng.uniform(2 * r + 0.5, 2 * r + 2.5))
     centre = _extended([(0.0, 0.0), (a, 0.0), (a, side * b), (a + c, side * b)], _BEHIND_START_M, _BEYOND_GOAL_M)
