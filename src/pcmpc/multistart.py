@@ -664,12 +664,15 @@ class MultiStart:
             brake = brake_start(brake_mps() if callable(brake_mps) else brake_mps)
             if float(np.abs(brake.inputs_mps - starts[0].inputs_mps).max(initial=0.0)) > 1e-6:
                 pending = [brake] + detours
-        pending = pending[: cfg.max_starts - 1]
-        for st in pending:
-            if budget is not None and time.perf_counter() - t0 >= budget:
-                break
-            if run(st):
-                starts.append(st)
+        def run_each(candidates: Sequence[Start]) -> None:
+            """run() each start in turn while the budget lasts; keep those not screened out."""
+            for st in candidates:
+                if budget is not None and time.perf_counter() - t0 >= budget:
+                    break
+                if run(st):
+                    starts.append(st)
+
+        run_each(pending[: cfg.max_starts - 1])
         if cfg.escape_starts and problem.moving_m.shape[1] and not problem.config.model.is_ground \
                 and problem.unknown_m.shape[0] == 0 and all(any(k > 0.0 for k in key) for key in keys):
             # Nothing solved so far is safe, with people about and no unseen space within
@@ -677,11 +680,7 @@ class MultiStart:
             if screen is None:
                 screen = self._screen_settings(solver, problem)
             away = results[0].inputs_mps[:, :2].mean(axis=0) if np.all(np.isfinite(results[0].inputs_mps)) else None
-            for st in escape_starts(problem, cfg.escape_starts, starts[0].inputs_mps[:, 2], away):
-                if budget is not None and time.perf_counter() - t0 >= budget:
-                    break
-                if run(st):
-                    starts.append(st)
+            run_each(escape_starts(problem, cfg.escape_starts, starts[0].inputs_mps[:, 2], away))
         chosen, held = self._select(results, sides, keys, ranks_better)
         if blocking.blocked and sides[chosen] != 0:
             self._side = sides[chosen]

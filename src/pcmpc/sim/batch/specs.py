@@ -32,7 +32,6 @@ from importlib import resources
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
-
 from ...config import ControllerConfig, load_config
 from .barn import BARN_GOAL_M, BARN_GOAL_RADIUS_M, BARN_START_M, BARN_START_YAW_RAD, BARN_TIME_LIMIT_S
 from .worldsets import StartGoal, WorldEntry, WorldSet, load_pairs_file, resolve_world_set, sample_start_goal_pairs
