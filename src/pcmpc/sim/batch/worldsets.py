@@ -186,9 +186,9 @@ def resolve_world_set(spec: str, barn_dir: str | Path | None = None, *, config=N
 
     Raises ValueError when nothing matches."""
     spec = str(spec)
-    if spec.startswith("car:"):
-        from .carset import car_world_set
+    from .carset import CAR_PREFIX, car_world_set
 
+    if spec.startswith(CAR_PREFIX):
         if config is None:
             raise ValueError(f"{spec}: a car: set is derived for a controller configuration; none was given")
         return car_world_set(spec, config, generated_dir)
