@@ -10,7 +10,9 @@ Run i uses world seed i // (number of plants) and plant i % (number of plants): 
 is driven by each plant once, with the same faults (drawn from the world seed: lidar noise
 σ, beam dropouts, scan latency, odometry noise and drift; optionally walkers and partial
 fields of view). Every vehicle starts at rest >= 1 m from everything, so a safe stop is
-always possible: any contact is the controller's fault. Results go to OUT/results.jsonl
+always possible: any contact with the static world is the controller's fault (walkers never
+yield: the contacts table tells one that walked into a stopped vehicle, or came from
+outside the field of view, from the rest). Results go to OUT/results.jsonl
 one line per finished run; a rerun with the same settings skips the finished runs (so an
 interrupted campaign continues, and ``--runs`` can be raised later). The campaign and the
 statistics are :mod:`pcmpc.sim.batch.safety`. Prints Markdown tables (also written to

@@ -51,6 +51,8 @@ def test_defaults_are_the_papers_values():
         (lambda: WeightsConfig(input=[[1, 1, 0], [0, 1, 0], [0, 0, 1]]), "weights.input", "symmetric"),
         (lambda: WeightsConfig(input_rate=(1, 1)), "weights.input_rate", "(2,)"),
         (lambda: SafetyConfig(distance_m=-0.1), "safety.distance_m", "-0.1"),
+        (lambda: SafetyConfig(moving_near_term_s=-0.5), "safety.moving_near_term_s", "-0.5"),
+        (lambda: SafetyConfig(moving_near_term_s=float("nan")), "safety.moving_near_term_s", "nan"),
         (lambda: ControllerConfig(horizon_steps=0), "controller.horizon_steps", "0"),
         (lambda: ControllerConfig(horizon_steps=2.5), "controller.horizon_steps", "2.5"),
         (lambda: SolverConfig(lbfgs_memory=-1), "solver.lbfgs_memory", "-1"),
@@ -136,3 +138,43 @@ def test_readme_configuration_block_is_the_default(tmp_path):
     path = tmp_path / "readme.yaml"
     path.write_text("horizon_steps:" + block)
     assert load_config(path) == ControllerConfig()
+
+
+@pytest.mark.parametrize(
+    "changes, field, value",
+    [
+        (dict(min_clearance_m=0.3), "unknown_space.min_clearance_m", "0.3"),
+        (dict(min_clearance_m=0.04), "unknown_space.min_clearance_m", "0.04"),
+        (dict(clearance_m=0.35), "unknown_space.self_radius_m", "0.35"),
+        (dict(min_clearance_m=-1.0), "unknown_space.min_clearance_m", "-1.0"),
+    ],
+)
+def test_unknown_space_clearances_are_validated(changes, field, value):
+    from pcmpc.perception.config import UnknownSpaceConfig
+
+    with pytest.raises(ValueError) as err:
+        UnknownSpaceConfig(**changes)
+    assert field in str(err.value) and value in str(err.value), str(err.value)
+
+
+def test_unknown_space_clearance_for_a_field_of_view():
+    # clearance_m for views of at least 180 degrees; a narrower wedge's edges leave the
+    # 0.3 m self disc at R sin(span / 2) from its axis: 0.95 of that, within
+    # [min_clearance_m, clearance_m] (analytic values).
+    import math
+
+    from pcmpc.perception.config import UnknownSpaceConfig
+    from pcmpc.perception.types import FieldOfView
+
+    us = UnknownSpaceConfig()
+    assert (us.clearance_m, us.min_clearance_m, us.self_radius_m) == (0.28, 0.15, 0.3)
+
+    def view(deg):
+        return FieldOfView(-math.radians(deg) / 2, math.radians(deg) / 2)
+
+    assert us.clearance_for(FieldOfView.full_circle()) == 0.28
+    assert us.clearance_for(view(270.0)) == 0.28
+    assert us.clearance_for(view(180.0)) == 0.28
+    assert us.clearance_for(view(87.0)) == pytest.approx(0.95 * 0.3 * math.sin(math.radians(43.5)), rel=1e-12)
+    assert us.clearance_for(view(30.0)) == 0.15  # 0.074 below the floor
+    assert UnknownSpaceConfig(self_radius_m=0.6).clearance_for(view(87.0)) == 0.28  # 0.39 above the cap

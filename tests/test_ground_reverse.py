@@ -154,7 +154,7 @@ def test_reverses_out_of_a_dead_end_into_space_it_observed_driving_in():
     # The mechanism: with the earlier perception settings (3 s of memory, every
     # remembered region with its 0.3 m self disc) the OCP plans backwards into the discs,
     # the side-aware check refuses it, and the base brakes step after step in the pocket.
-    old = dict(memory=MemoryConfig(), unknown_space=UnknownSpaceConfig())
+    old = dict(memory=MemoryConfig(), unknown_space=UnknownSpaceConfig(clearance_m=0.15))
     xs, _, outside, statuses = _drive(-1.0, [(1.1, 40), (-0.6, 40)], old)
     assert int(outside.sum()) == 0
     assert sum(st is CommandStatus.FALLBACK for st in statuses[40:]) >= 20
@@ -175,10 +175,10 @@ def test_rear_strip_only_where_the_ocp_gives_the_rear_circle_no_room():
     # perception.pipeline.rear_strip_length_m: the Jackal's rear circle 0.127 m behind
     # the origin, d_u = 0.15: self radius 0.277 and no remembered discs -> 0.127; a larger
     # disc (the circle could move back into it, and so creep) or remembered discs -> 0.
-    us = UnknownSpaceConfig(self_radius_m=0.277, remembered_self_discs=False)
+    us = UnknownSpaceConfig(self_radius_m=0.277, remembered_self_discs=False, clearance_m=0.15)
     assert rear_strip_length_m(0.127, us) == pytest.approx(0.127)
-    assert rear_strip_length_m(0.127, us.__class__(self_radius_m=0.3, remembered_self_discs=False)) == 0.0
-    assert rear_strip_length_m(0.127, us.__class__(self_radius_m=0.277)) == 0.0
+    assert rear_strip_length_m(0.127, us.__class__(self_radius_m=0.3, remembered_self_discs=False, clearance_m=0.15)) == 0.0
+    assert rear_strip_length_m(0.127, us.__class__(self_radius_m=0.277, clearance_m=0.15)) == 0.0
     assert rear_strip_length_m(0.0, us) == 0.0
     cfg = load_config(JACKAL)
     assert BackupController(cfg)._rear_strip_m() == pytest.approx(0.127)
@@ -205,7 +205,7 @@ def test_memory_without_remembered_discs(seed):
     behind_a = np.array([[-0.2, 0.0]])  # in A's self disc, in the sensor's blind wedge
     q = b.inverse().apply(behind_a)
     for discs, expect in ((True, True), (False, False)):
-        us = UnknownSpaceConfig(self_radius_m=rho, remembered_self_discs=discs)
+        us = UnknownSpaceConfig(self_radius_m=rho, remembered_self_discs=discs, clearance_m=0.15)
         mem = ObservedMemory(MemoryConfig(memory_s=5.0), us)
         mem.add(region, a, 0.0)
         mem.add(region, b, 0.1)

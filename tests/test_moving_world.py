@@ -358,3 +358,21 @@ def test_random_walkers_cover_the_duration():
     for o in ws:
         assert np.all((o.trajectory.positions_m >= 0) & (o.trajectory.positions_m <= 10))
         assert math.hypot(*(np.array(o.pose_at(0.0)[:2]) - 5)) > 1.25
+
+
+def test_a_boxed_in_random_walker_holds_its_pose_instead_of_raising():
+    # Random world 1806 with the safety campaign's walker draw (2 walkers, seed [1806, 16]):
+    # walker 0 reaches a point from which no straight leg to a uniform point of the area
+    # is clear in 1000 draws. It stops there (its path ends early) instead of raising.
+    from pcmpc.sim.random_worlds import random_world
+
+    rw = random_world(1806)
+    ws = random_walkers(np.random.default_rng([1806, 16]), 2, (-5.0, 5.0, -3.5, 3.5), duration_s=40.0,
+                        keep_clear=(float(rw.start_m[0]), float(rw.start_m[1]), 1.0), world=rw.world,
+                        height_m=float(rw.start_m[2]))
+    ends = [o.trajectory.times_s[-1] for o in ws]
+    assert len(ws) == 2 and min(ends) < 40.0 <= max(ends), ends
+    short = ws[int(np.argmin(ends))]
+    last = short.trajectory.positions_m[-1]
+    assert np.allclose(short.pose_at(min(ends))[:2], last)
+    assert np.allclose(short.pose_at(39.0)[:2], last)  # it holds its pose to the end

@@ -160,7 +160,7 @@ def test_young_moving_points_rank_with_the_predictions_in_the_decision():
     from pcmpc.controller import _YoungPoints
     from pcmpc.problem import FIRST_CONSTRAINED_STEP, Problem
 
-    rng = np.random.default_rng(5)
+    rng = np.random.default_rng(28)  # an instance where young points are the nearer ones in some early steps
     cfg = ControllerConfig()
     static = rng.uniform(-2.0, 2.0, (80, 2))
     mask = np.zeros(80, dtype=bool)
@@ -176,8 +176,19 @@ def test_young_moving_points_rank_with_the_predictions_in_the_decision():
         np.testing.assert_allclose(got, np.maximum(0.0, d - gap.min(axis=1)), atol=1e-12)
     ctrl = BackupController(cfg)
     unseen, st_rank, pred_rank = ctrl._violations(problem, u, None, young)
-    np.testing.assert_allclose(st_rank, s_viol, atol=1e-12)
-    np.testing.assert_allclose(pred_rank, y_viol, atol=1e-12)  # no moving obstacles here
+    # the first safety.moving_near_term_s (0.5 s: steps 2..5, rows 0..3) of the young
+    # points rank with the structure, per step the larger violation; the rest below
+    near = 5 - FIRST_CONSTRAINED_STEP + 1
+    np.testing.assert_allclose(st_rank[:near], np.maximum(s_viol, y_viol)[:near], atol=1e-12)
+    np.testing.assert_allclose(st_rank[near:], s_viol[near:], atol=1e-12)
+    np.testing.assert_allclose(pred_rank[near:], y_viol[near:], atol=1e-12)  # no moving obstacles here
+    assert not pred_rank[:near].any()
+    assert y_viol[near:].any() and (y_viol[:near] > s_viol[:near]).any()  # the instance tests both parts
+    # with moving_near_term_s 0 every young point ranks with the predictions
+    flat = BackupController(cfg.replace(safety=dataclasses.replace(cfg.safety, moving_near_term_s=0.0)))
+    _, st0, pred0 = flat._violations(problem, u, None, young)
+    np.testing.assert_allclose(st0, s_viol, atol=1e-12)
+    np.testing.assert_allclose(pred0, y_viol, atol=1e-12)
     # without the split every point is static
     _, st_all, pred_none = ctrl._violations(problem, u, None)
     np.testing.assert_allclose(st_all, np.maximum(s_viol, y_viol), atol=1e-9)
@@ -233,3 +244,45 @@ def test_point_cloud_with_a_partial_field_of_view_runs_and_stays_in_observed_bin
     assert pos[0] > 0.3  # it moves into the observed wedge
     with pytest.raises(ValueError, match="cloud_bin_rad"):
         ControllerConfig(perception={"unknown_space": {"cloud_bin_rad": 1.0}})
+
+
+
+def _campaign_run(index, **unknown_space):
+    # Run `index` of the safety campaign of docs/benchmarks.md (walkers 0-3, four sensors,
+    # faults drawn per world), optionally with other unknown-space settings.
+    from pcmpc.sim.batch.safety import FaultRanges, execute_safety_run, plan_safety_runs
+
+    faults = FaultRanges(walkers=(0, 3), lidar_presets=("default_360", "ust10_270", "sick_180", "depth_camera_87"))
+    spec = plan_safety_runs(1, faults=faults, first_index=index)[0]
+    if unknown_space:
+        spec.config["perception"]["unknown_space"].update(unknown_space)
+    return spec, execute_safety_run(spec)
+
+
+@pytest.mark.parametrize("index", [1400, 1401])
+def test_a_holonomic_vehicle_does_not_slide_along_its_views_edge_into_what_lies_behind_it(index):
+    # World 700 (both plants) with a 180-degree scanner facing +x and the goal along +y:
+    # the flight runs along the edge of the view. With d_u = 0.15 m and 0.3 m remembered
+    # self discs each step's new disc joins the union (R - d_u = 0.15 m per step) and the
+    # centre slid with 2 d_u - R = 0 from space no sensor had seen: the 0.25 m body touched
+    # an obstacle just behind the edge. The default d_u (0.28 m) keeps 0.26 m.
+    spec, old = _campaign_run(index, clearance_m=0.15)
+    assert spec.plant == ("kinematic", "quadrotor")[index % 2]
+    assert old["faults"]["lidar_preset"] == "sick_180" and old["faults"]["walkers"] == 0
+    assert old["outcome"] == "collision" and old["min_true_distance_m"] < spec.body_radius_m
+    _, new = _campaign_run(index)
+    assert new["outcome"] != "collision" and new["collisions"] == 0
+    assert new["min_true_distance_m"] >= spec.body_radius_m + 0.05  # 0.35 m measured; 5 cm of margin asserted
+
+
+def test_a_partly_hidden_static_object_does_not_feed_a_ghost_track():
+    # Run 4205 (world 2102, quadrotor, 180 degrees, no walkers): a static object cut by the
+    # view's edge was matched, as a partly hidden cluster, to a track that then coasted
+    # without correction for seconds (the skipped Kalman update kept it alive): its
+    # velocity stayed 2 m/s, its uncertainty radius grew to 13 m, and the decision fled
+    # that zone at full speed into a wall (a collision). Corrected with the extent added
+    # to the noise, no track grows a zone like that: no collision.
+    spec, rec = _campaign_run(4205)
+    assert rec["faults"]["walkers"] == 0 and rec["faults"]["lidar_preset"] == "sick_180"
+    assert rec["outcome"] != "collision" and rec["collisions"] == 0
+    assert rec["min_true_distance_m"] >= spec.body_radius_m + 0.1

@@ -362,6 +362,12 @@ class SafetyConfig:
     #: (s, rounded up to control steps; 0: no limit): a reversal due earlier is sent as 0 on
     #: that axis, or the brake when that is no better (docs/design.md, "Fallback policy")
     recovery_reversal_dwell_s: float = 0.6
+    #: the first this many seconds of the moving obstacles' predicted zones (and of young
+    #: moving tracks' current returns) rank with the observed obstacles, not below them, when
+    #: a solution is compared with braking (s; 0: every prediction ranks below; docs/design.md,
+    #: "Fallback policy"): a person 0.9 m away walking in at 0.8 m/s is at the body within
+    #: 0.5 s, which is no longer a guess about the future
+    moving_near_term_s: float = 0.5
 
     def __post_init__(self) -> None:
         o = "safety"
@@ -375,6 +381,8 @@ class SafetyConfig:
                            _positive(o, "recovery_hysteresis_m", self.recovery_hysteresis_m, allow_zero=True))
         object.__setattr__(self, "recovery_reversal_dwell_s",
                            _positive(o, "recovery_reversal_dwell_s", self.recovery_reversal_dwell_s, allow_zero=True))
+        object.__setattr__(self, "moving_near_term_s",
+                           _positive(o, "moving_near_term_s", self.moving_near_term_s, allow_zero=True))
 
 
 @dataclass(frozen=True)

@@ -219,6 +219,10 @@ class BackupController:
         dwell = self.config.safety.recovery_reversal_dwell_s
         self._dwell = (ReversalDwell(math.ceil(dwell / self.config.model.sample_time_s - 1e-9)) if dwell > 0.0
                        else None)
+        # rows of the per-step violations (steps FIRST_CONSTRAINED_STEP..N) within
+        # safety.moving_near_term_s of now
+        near_steps = math.floor(self.config.safety.moving_near_term_s / self.config.model.sample_time_s + 1e-9)
+        self._near_term_rows = max(0, near_steps - FIRST_CONSTRAINED_STEP + 1)
         if getattr(self, "_multistart", None) is not None:
             self._multistart.reset()
         if perception and self._perception is not None:
@@ -584,6 +588,13 @@ class BackupController:
             if outside.any():
                 clearance = problem.unknown_distance_m or self.config.perception.unknown_space.clearance_m
                 unseen = np.where(outside, np.maximum(unseen, clearance), unseen)
+        near = self._near_term_rows
+        if near and predicted.size and predicted[:near].any():
+            # The next safety.moving_near_term_s of the predictions rank with the observed
+            # obstacles (docs/design.md, "Fallback policy"); the max keeps every step's worst.
+            static, predicted = static.copy(), predicted.copy()
+            static[:near] = np.maximum(static[:near], predicted[:near])
+            predicted[:near] = 0.0
         return unseen, static, predicted
 
     def _rear_strip_m(self) -> float:

@@ -43,6 +43,9 @@ perception:
     # it about the rear axle, hypot(0.7, 0.2) = 0.73 m, covers the apex plus d_u
     # (0.55 + 0.15 m). Backwards the car cannot go (speed_min_mps 0).
     self_radius_m: 0.73
+    # d_u as above (the default 0.28 m is for holonomic bodies that slide along the edge
+    # of their view; a car moves along its heading, the view's axis).
+    clearance_m: 0.15
 solver:
   initial_penalty: 10000.0        # as ground_robot.yaml (goals 10 m away)
   time_budget_s: 0.05

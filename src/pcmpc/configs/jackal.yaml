@@ -45,6 +45,9 @@ perception:
     # (perception.pipeline.rear_strip_length_m). Without this, a reverse planned into a
     # remembered disc is refused by the check and the base brakes, step after step.
     self_radius_m: 0.277
+    # d_u stays 0.15 m (the default 0.28 m is for holonomic bodies that slide along the
+    # edge of their view; a diff-drive base moves along its heading, the view's axis).
+    clearance_m: 0.15
     remembered_self_discs: false
 solver:
   initial_penalty: 10000.0        # as ground_robot.yaml (goals 10 m away)

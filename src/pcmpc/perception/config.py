@@ -19,6 +19,8 @@ from .._checks import dataclass_from_dict, load_yaml_config, save_yaml_config, t
 from ._validate import choice, int_at_least, positive_float
 from .types import FieldOfView
 
+NARROW_VIEW_SLACK = 0.95  # UnknownSpaceConfig.clearance_for: the share of the apex room a narrow view uses
+
 __all__ = [
     "UnknownSpace",
     "ClusterConfig",
@@ -168,7 +170,15 @@ class UnknownSpaceConfig:
     self_radius_m: the vehicle's own disc, known free (m). max_distance_m: boundary points
       farther than this from the vehicle are not returned (no predicted position reaches
       them within the horizon). clearance_m: the distance d_u every predicted position
-      keeps from every boundary point (m). By the crossing guarantee (perception.observed),
+      keeps from every boundary point (m) with a field of view of at least 180 degrees;
+      a narrower view's is clearance_for(fov), between min_clearance_m and clearance_m.
+      Why 0.28 m: with remembered self discs of radius R, each step may gain R - d_u along
+      the edge of the view (the new pose's disc joins the union), so a holonomic vehicle
+      slides along that edge with its centre only 2 d_u - R from space no sensor has seen:
+      at d_u = 0.15 m, R = 0.3 m that is 0, and a 180-degree scanner on a vehicle flying
+      along its view's edge touched obstacles just behind it in 9 of 360 runs (safety
+      campaign, docs/benchmarks.md); 0.28 m keeps 2 d_u - R = 0.26 m (more than a 0.25 m
+      body) and a slide of 0.02 m per step. By the crossing guarantee (perception.observed),
       consecutive predicted positions less than 2 (d_u - spacing / 2) apart cannot cross the
       boundary: with the default spacing 0.1 m, d_u = 0.15 m allows 0.2 m per step, more
       than T_s |v|_max = 0.1 s * 1.41 m/s. The self disc must be at least the clearance
@@ -178,6 +188,7 @@ class UnknownSpaceConfig:
       vehicle, so the solver may plan up to self_radius_m - d_u into unseen space behind
       it: the controller's side-aware check refuses every such prediction (it tests the
       sensor-observed union alone, without the disc), so the vehicle never creeps back.
+    min_clearance_m: the least d_u of a narrow field of view (m; see clearance_for).
     remembered_self_discs: whether each remembered region stays united with the self disc
       of the pose it was observed from (the OCP's union; the side-aware check never counts
       a disc). Off, the OCP's union is the sensor-observed union plus the current disc
@@ -201,7 +212,8 @@ class UnknownSpaceConfig:
     boundary_spacing_m: float = 0.1
     self_radius_m: float = 0.3
     max_distance_m: float = 6.0
-    clearance_m: float = 0.15
+    clearance_m: float = 0.28
+    min_clearance_m: float = 0.15
     cloud_bin_rad: float = 0.0087
     cloud_empty_is_free: bool = False
     remembered_self_discs: bool = True
@@ -213,6 +225,7 @@ class UnknownSpaceConfig:
         object.__setattr__(self, "self_radius_m", positive_float(f"{o}.self_radius_m", self.self_radius_m, allow_zero=True))
         object.__setattr__(self, "max_distance_m", positive_float(f"{o}.max_distance_m", self.max_distance_m))
         object.__setattr__(self, "clearance_m", positive_float(f"{o}.clearance_m", self.clearance_m))
+        object.__setattr__(self, "min_clearance_m", positive_float(f"{o}.min_clearance_m", self.min_clearance_m))
         bin_rad = positive_float(f"{o}.cloud_bin_rad", self.cloud_bin_rad)
         if bin_rad > 0.5:
             raise ValueError(f"{o}.cloud_bin_rad must be at most 0.5 rad (bins that wide hide obstacles), "
@@ -221,12 +234,31 @@ class UnknownSpaceConfig:
         for name in ("cloud_empty_is_free", "remembered_self_discs"):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"{o}.{name} must be true or false, got {getattr(self, name)!r}")
-        if self.clearance_m <= 0.5 * self.boundary_spacing_m:
-            raise ValueError(f"{o}.clearance_m ({self.clearance_m}) must exceed half of {o}.boundary_spacing_m "
-                             f"({self.boundary_spacing_m}): points that far apart leave gaps to cross")
+        if self.min_clearance_m > self.clearance_m:
+            raise ValueError(f"{o}.min_clearance_m ({self.min_clearance_m}) must be <= {o}.clearance_m "
+                             f"({self.clearance_m})")
+        if self.min_clearance_m <= 0.5 * self.boundary_spacing_m:
+            raise ValueError(f"{o}.min_clearance_m ({self.min_clearance_m}) must exceed half of "
+                             f"{o}.boundary_spacing_m ({self.boundary_spacing_m}): points that far apart leave "
+                             "gaps to cross")
         if self.self_radius_m < self.clearance_m:
             raise ValueError(f"{o}.self_radius_m ({self.self_radius_m}) must be >= {o}.clearance_m "
                              f"({self.clearance_m}): the vehicle would start inside its own disc's clearance")
+
+    def clearance_for(self, fov: FieldOfView) -> float:
+        """The clearance d_u (m) kept from the unknown-space boundary points with this field
+        of view. clearance_m for a view of at least 180 degrees. A narrower wedge's edges
+        leave the self disc (radius R) at R sin(span / 2) from the wedge's axis, so a
+        centre moving out along the axis passes that close to the boundary: d_u =
+        0.95 R sin(span / 2) (5 % for estimate noise), clipped to [min_clearance_m,
+        clearance_m]. Below R sin(span / 2) an 87-degree camera moves off its apex; at
+        0.28 m it never moved (the apex arithmetic assumes the sensor at the body origin;
+        an offset sensor's view meets the disc elsewhere, see configs/car.yaml)."""
+        half = 0.5 * fov.span_rad
+        if half >= 0.5 * np.pi:
+            return self.clearance_m
+        return float(np.clip(NARROW_VIEW_SLACK * self.self_radius_m * np.sin(half), self.min_clearance_m,
+                             self.clearance_m))
 
 
 _SECTIONS = {

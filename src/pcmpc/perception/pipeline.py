@@ -7,7 +7,8 @@ Per measurement (``update``):
      is confirmed *moving* are also constrained at their predicted positions. A cluster
      that is partly hidden this scan (a nearer return beside its end, or the edge of a
      partial field of view) has a centroid that slides as the view changes: it keeps its
-     track alive but does not correct it (the track coasts on its prediction);
+     track alive and corrects it as a measurement with the cluster's extent added to its
+     noise;
   3. the points of the other clusters go into the short-term memory (``memory``,
      odometry frame): a walker's path is not smeared into it;
   4. the observed region of the measurement goes into the region memory (``observed``)
@@ -31,7 +32,7 @@ Per command (``scene``), in the body frame at the command time:
   * moving obstacles: each moving track's predicted centroid at every horizon step's
     time, with distance d_s + its extent + its position uncertainty at that time;
   * unknown space: boundary points of the union of the regions observed within memory_s
-    (closed around the vehicle's own disc), kept at ``unknown_space.clearance_m``;
+    (closed around the vehicle's own disc), kept at ``unknown_space.clearance_for(fov)`` of the latest view;
   * ``observed(points)``: the side-aware test the controller checks its prediction with
     (a prediction that jumped across the boundary keeps its distance from the boundary
     points but is outside).
@@ -297,6 +298,7 @@ class Perception:
         self._memory = PointMemory(config.memory, time_jump_tolerance_s=tol)
         self._regions = ObservedMemory(config.memory, config.unknown_space, time_jump_tolerance_s=tol)
         self._avoid = False
+        self._unknown_distance_m = config.unknown_space.clearance_m  # clearance_for the latest view
         self._last_stamp = -math.inf
         self._current = None
 
@@ -306,6 +308,7 @@ class Perception:
         self._memory.reset()
         self._regions.reset()
         self._avoid = False
+        self._unknown_distance_m = self.config.unknown_space.clearance_m
         self._last_stamp = -math.inf
         self._current = None
 
@@ -374,6 +377,7 @@ class Perception:
         self._current = (pose, full if oversized else np.ascontiguousarray(pts[keep]), measurement, young)
         policy = self.config.unknown_space.unknown.resolve(measurement.fov)
         self._avoid = policy is UnknownSpace.AVOID
+        self._unknown_distance_m = self.config.unknown_space.clearance_for(measurement.fov)
         if self._avoid:
             us = self.config.unknown_space
             self._regions.add(ObservedRegion.from_measurement(measurement, us.cloud_bin_rad,
@@ -450,7 +454,6 @@ class Perception:
             if sel.any():
                 moving = np.ascontiguousarray(pred.positions_m[sel].transpose(1, 0, 2))
                 mdist = np.ascontiguousarray((self.safety_distance_m + radius[sel]).T)
-        us = self.config.unknown_space
         unknown = np.zeros((0, 2))
         if self._avoid:
             unknown = np.ascontiguousarray(self._regions.boundary_points(pose_now))
@@ -479,7 +482,7 @@ class Perception:
             moving_m=moving,
             moving_distance_m=mdist,
             unknown_m=unknown,
-            unknown_distance_m=us.clearance_m,
+            unknown_distance_m=self._unknown_distance_m,
             tracks=tuple(views),
             avoid_unknown=avoid,
             observed=observed,

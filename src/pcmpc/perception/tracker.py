@@ -202,7 +202,7 @@ def _book(x, P, track_of, ext, unreliable, hits, last_hit, extent, static, t, ma
     max_radius) gets its velocity held at zero with the prior's variance, so a track that
     becomes small again re-estimates it from scratch. A cluster whose centroid is
     unreliable this scan (partly hidden) keeps its track alive but changes neither its
-    extent nor its static flag (its Kalman update was skipped)."""
+    extent nor its static flag (its Kalman update had the extent added to its noise)."""
     for k in range(x.shape[0]):
         c = track_of[k]
         if c < 0:
@@ -399,7 +399,8 @@ class Tracker:
         ``odom_pose`` (T_odom_body): predict, associate, update, birth, death.
         unreliable: (C,) bool, clusters whose centroid does not follow the object this
         scan (partly hidden: occluded, or cut by the field of view); they keep their track
-        alive without correcting it (it coasts on its prediction for that scan)."""
+        alive and correct it as measurements with the cluster's extent added to their
+        noise (see _update)."""
         if not isinstance(clusters, Clusters):
             raise ValueError(f"clusters must be a Clusters, got {type(clusters).__name__}")
         if not isinstance(odom_pose, Pose2D):
@@ -456,13 +457,20 @@ class Tracker:
         else:
             R = np.ascontiguousarray(R_all[usable])
         track_of = _associate(self._x, self._P, z, R, cfg.gate_chi2)
-        # A partly hidden cluster's centroid is not the object's: it keeps the track
-        # alive (identity) but does not correct it (the track coasts on its prediction).
-        track_of_kf = track_of.copy()
+        # A partly hidden cluster's centroid is not the object's, but it lies within the
+        # cluster's extent of it: it keeps the track alive (identity) and corrects it as a
+        # measurement that much noisier (R + extent^2 per axis), so the track neither
+        # follows the centroid's slide nor coasts with a covariance that grows without
+        # bound. Skipped updates did that: a static object cut by a 180-degree view's edge
+        # stayed matched for seconds, within a gate that grew with the covariance, to a
+        # track whose last velocity (2 m/s) kept moving its prediction away, the
+        # uncertainty radius growing by 0.3 m per step to 13 m (safety campaign run 4205).
         if unrel.any():
-            hidden = (track_of >= 0) & unrel[np.maximum(track_of, 0)]
-            track_of_kf[hidden] = -1
-        _update(self._x, self._P, z, track_of_kf, R)
+            R = R.copy()
+            e2 = ext[unrel] ** 2
+            R[unrel, 0] += e2
+            R[unrel, 2] += e2
+        _update(self._x, self._P, z, track_of, R)
         matched = track_of >= 0
         v0 = cfg.initial_speed_std_mps ** 2
         _book(self._x, self._P, track_of, ext, unrel, self._hits, self._last_hit, self._extent, self._static, t,

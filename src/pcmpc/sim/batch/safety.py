@@ -5,7 +5,9 @@ fallback / recovery and chatter statistics (``bench/safety_stats.py`` is its com
 What one run is (:class:`SafetyRunSpec`): run index i -> world seed i // len(plants) and
 plant plants[i % len(plants)], so every world is driven by each plant once (paired), in
 :func:`~pcmpc.sim.random_worlds.random_world` (start at rest >= 1 m from everything, so a
-safe stop is always possible and a contact is always the controller's fault).
+safe stop is always possible and a contact with the static world is always the
+controller's fault; walkers never yield, so one may walk into a vehicle that stopped, or
+come from where no sensor looks: :func:`classify_contact` tells these apart).
 
 Faults (:class:`FaultRanges`; :func:`draw_faults` draws one value of each from the world
 seed, so both plants of a world get the same faults): lidar range noise σ, beam dropout
@@ -47,6 +49,8 @@ __all__ = [
     "plan_safety_runs",
     "draw_faults",
     "recovery_chatter",
+    "CONTACT_CLASSES",
+    "classify_contact",
     "execute_safety_run",
     "run_safety_campaign",
     "SAFETY_GROUPS",
@@ -63,6 +67,12 @@ CHATTER_DEADBAND_MPS = REVERSAL_DEADBAND
 #: record layout version; part of every key
 SAFETY_SCHEMA = 1
 _FOV_PRESETS = ("default_360", "ust10_270", "sick_180", "depth_camera_87")
+#: classify_contact: a vehicle slower than this over its last step was at rest when touched (m/s)
+CONTACT_AT_REST_MPS = 0.1
+#: classify_contact: a walker outside the field of view for this long before the contact was unseen (s)
+CONTACT_SEEN_WINDOW_S = 1.0
+#: the classes of classify_contact, in the order the summary lists them
+CONTACT_CLASSES = ("static", "walker_moving", "walker_at_rest", "walker_unseen")
 
 
 def _range(name: str, value: Any, upper: float | None = None) -> tuple[float, float]:
@@ -254,6 +264,45 @@ def recovery_chatter(command_mps: np.ndarray, status: Sequence[str], sample_time
     }
 
 
+def classify_contact(log, fov_rad: float, mount_yaw_rad: float = 0.0, range_max_m: float = math.inf) -> dict[str, Any]:
+    """What a run that ended in contact touched, and how (JSON-ready; all None without a
+    contact). ``contact_with``: "static" or "walker" (the smaller clearance at the final,
+    colliding state). ``contact_speed_mps``: the vehicle's horizontal speed over its last
+    step. ``contact_seen_s``: for a walker, how long within the last
+    CONTACT_SEEN_WINDOW_S its centre lay inside the sensor's field of view (bearing from
+    the body origin relative to yaw + mount_yaw_rad within fov_rad / 2, distance <=
+    range_max_m). ``contact_class``: "static"; "walker_at_rest" (the vehicle slower than
+    CONTACT_AT_REST_MPS: it was standing when the walker, who never yields in this
+    simulator, walked into it — passive safety in Fraichard's sense holds); "walker_unseen"
+    (moving, and the walker never in view within the window: no sensor could have
+    reported it); "walker_moving" (the rest: the controller's own)."""
+    none = {"contact_with": None, "contact_speed_mps": None, "contact_seen_s": None, "contact_class": None}
+    if log.termination.value != "collision":
+        return none
+    static = log.final_true_distance_m - log.body_radius_m
+    moving = log.final_moving_clearance_m
+    m = int(np.argmin(moving)) if moving.size else -1
+    dt = log.sample_time_s
+    speed = float(np.hypot(*(log.final_position_m[:2] - log.position_m[-1][:2]))) / dt if len(log.time_s) else 0.0
+    if m < 0 or not (moving[m] < 0.0 and (math.isnan(static) or moving[m] <= static)):
+        return {**none, "contact_with": "static", "contact_speed_mps": speed, "contact_class": "static"}
+    walker = log.world.moving.obstacles[m]
+    window = int(round(CONTACT_SEEN_WINDOW_S / dt))
+    seen = 0
+    for k in range(max(0, len(log.time_s) - window), len(log.time_s)):
+        d = np.asarray(walker.pose_at(float(log.time_s[k]))[:2]) - log.position_m[k][:2]
+        bearing = math.atan2(d[1], d[0]) - float(log.yaw_rad[k]) - mount_yaw_rad
+        off = abs((bearing + math.pi) % (2.0 * math.pi) - math.pi)
+        seen += bool(off <= 0.5 * fov_rad + 1e-12 and math.hypot(*d) <= range_max_m)
+    if speed < CONTACT_AT_REST_MPS:
+        cls = "walker_at_rest"
+    elif seen == 0:
+        cls = "walker_unseen"
+    else:
+        cls = "walker_moving"
+    return {"contact_with": "walker", "contact_speed_mps": speed, "contact_seen_s": seen * dt, "contact_class": cls}
+
+
 def _build(spec: SafetyRunSpec, drawn: Mapping[str, Any]):
     from ...config import ControllerConfig
     from ..lidar import Lidar, LidarConfig
@@ -323,6 +372,7 @@ def execute_safety_run(spec: SafetyRunSpec | Mapping[str, Any]) -> dict[str, Any
         solve_time_mean_ms=m["solve_time_mean_ms"], solve_time_max_ms=m["solve_time_max_ms"],
     )
     rec.update(recovery_chatter(log.command_mps, log.status, log.sample_time_s))
+    rec.update(classify_contact(log, lidar.config.fov_rad, lidar.config.mount_yaw_rad, lidar.config.max_range_m))
     rec["wall_time_s"] = time.perf_counter() - t0
     rec["worker_pid"] = os.getpid()
     return rec
@@ -365,7 +415,9 @@ def _group_label(rec: Mapping[str, Any], by: Sequence[str]) -> str:
 def safety_rows(records: Sequence[Mapping[str, Any]], by: Sequence[str] = ()) -> list[dict[str, Any]]:
     """One row per plant (and per value of each ``by`` of :data:`SAFETY_GROUPS`, e.g. the
     runs with and without walkers apart; the row's ``plant`` is then "kinematic, walkers"):
-    runs, errors, collisions (runs with contact), outcomes, minimum
+    runs, errors, collisions (runs with contact), contacts per :data:`CONTACT_CLASSES`
+    (``contacts_<class>``, and ``contacts_unclassified`` for records older than the
+    classification), outcomes, minimum
     clearance min / p0.1 / p1 / median (m, centre distance; numpy's linear percentiles),
     runs below d_s - 1 cm / d_s - 5 cm, fallback / recovery rates (share of steps, share of
     runs), chatter in recovery (runs with recovery, the worst chatter_max_per_1s, runs above
@@ -381,6 +433,9 @@ def safety_rows(records: Sequence[Mapping[str, Any]], by: Sequence[str] = ()) ->
         ok = [r for r in rs if r.get("outcome") != "error"]
         row: dict[str, Any] = {"plant": plant, "runs": len(rs), "errors": len(rs) - len(ok)}
         row["collision_runs"] = sum(1 for r in ok if r["collisions"] > 0)
+        for c in CONTACT_CLASSES:
+            row[f"contacts_{c}"] = sum(1 for r in ok if r.get("contact_class") == c)
+        row["contacts_unclassified"] = sum(1 for r in ok if r["outcome"] == "collision" and not r.get("contact_class"))
         for o in ("reached", "stuck", "timeout", "collision"):
             row[o] = sum(1 for r in ok if r["outcome"] == o)
         d = np.array([r["min_clearance_m"] if r["min_clearance_m"] is not None else np.inf for r in ok])
@@ -411,7 +466,8 @@ def _f(v: Any, fmt: str = ".3f") -> str:
 
 
 def safety_markdown(rows: Sequence[Mapping[str, Any]]) -> str:
-    """:func:`safety_rows` as two Markdown tables (clearance and outcomes; statuses and chatter)."""
+    """:func:`safety_rows` as three Markdown tables (clearance and outcomes; statuses and
+    chatter; the contacts by class)."""
     s = ("| plant | runs | errors | runs with contact | reached / stuck / timeout | min clearance min / p0.1 / p1 / median (m) "
          "| d_s | runs below d_s-1cm / d_s-5cm |\n|---|---|---|---|---|---|---|---|\n")
     for r in rows:
@@ -426,4 +482,9 @@ def safety_markdown(rows: Sequence[Mapping[str, Any]]) -> str:
               f"{r['recovery_step_rate']:.2%} / {r['recovery_run_rate']:.1%} | {r['recovery_runs']} | "
               f"{r['chatter_max_per_1s']} / {r['chatter_runs_over_2']} / {_f(r['chatter_median_per_s'], '.2f')} | "
               f"{_f(r['wall_time_mean_s'], '.1f')} |\n")
+    s += ("\n| plant | runs with contact | static | walker, vehicle moving | walker, vehicle at rest "
+          "| walker never in view (last 1 s) | unclassified |\n|---|---|---|---|---|---|---|\n")
+    for r in rows:
+        s += (f"| {r['plant']} | {r['collision_runs']} | {r['contacts_static']} | {r['contacts_walker_moving']} | "
+              f"{r['contacts_walker_at_rest']} | {r['contacts_walker_unseen']} | {r['contacts_unclassified']} |\n")
     return s

@@ -197,7 +197,10 @@ def random_walkers(
     """``n`` walkers of the random-waypoint model in ``area_m`` = (xmin, xmax, ymin, ymax)
     for at least ``duration_s``: start at a uniform point, then walk to uniform points one
     after another, each leg at a speed uniform in ``speed_range_mps``; after the last leg a
-    walker holds its pose. keep_clear, world, height_m: as :func:`crowd_crossing`."""
+    walker holds its pose, and so does one that finds no clear straight leg in
+    ``max_tries`` draws (a pocket of the world; it stops there rather than end the run:
+    2 of 6586 safety-campaign runs raised here). keep_clear, world, height_m: as
+    :func:`crowd_crossing`."""
     rng = _rng(rng)
     if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 0:
         raise ValueError(f"n must be an integer >= 0, got {n!r}")
@@ -225,7 +228,7 @@ def random_walkers(
                 if check.leg_ok(pts[-1], q) and np.hypot(*(q - pts[-1])) > 1e-6:
                     break
             else:
-                raise ValueError(f"random_walkers: no clear leg for walker {i} in {max_tries} tries")
+                break  # boxed in (no clear straight leg found): it holds its pose from here
             speed = lo + (hi - lo) * rng.random()
             times.append(times[-1] + float(np.hypot(*(q - pts[-1]))) / speed)
             pts.append(q)
