@@ -298,7 +298,6 @@ class Perception:
         self._memory = PointMemory(config.memory, time_jump_tolerance_s=tol)
         self._regions = ObservedMemory(config.memory, config.unknown_space, time_jump_tolerance_s=tol)
         self._avoid = False
-        self._unknown_distance_m = config.unknown_space.clearance_m  # clearance_for the latest view
         self._last_stamp = -math.inf
         self._current = None
 
@@ -308,7 +307,6 @@ class Perception:
         self._memory.reset()
         self._regions.reset()
         self._avoid = False
-        self._unknown_distance_m = self.config.unknown_space.clearance_m
         self._last_stamp = -math.inf
         self._current = None
 
@@ -377,7 +375,6 @@ class Perception:
         self._current = (pose, full if oversized else np.ascontiguousarray(pts[keep]), measurement, young)
         policy = self.config.unknown_space.unknown.resolve(measurement.fov)
         self._avoid = policy is UnknownSpace.AVOID
-        self._unknown_distance_m = self.config.unknown_space.clearance_for(measurement.fov)
         if self._avoid:
             us = self.config.unknown_space
             self._regions.add(ObservedRegion.from_measurement(measurement, us.cloud_bin_rad,
@@ -482,7 +479,8 @@ class Perception:
             moving_m=moving,
             moving_distance_m=mdist,
             unknown_m=unknown,
-            unknown_distance_m=self._unknown_distance_m,
+            unknown_distance_m=(self.config.unknown_space.clearance_for(self._current[2].fov)
+                                if self._current is not None else self.config.unknown_space.clearance_m),
             tracks=tuple(views),
             avoid_unknown=avoid,
             observed=observed,

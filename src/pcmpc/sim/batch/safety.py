@@ -276,6 +276,8 @@ def classify_contact(log, fov_rad: float, mount_yaw_rad: float = 0.0, range_max_
     simulator, walked into it — passive safety in Fraichard's sense holds); "walker_unseen"
     (moving, and the walker never in view within the window: no sensor could have
     reported it); "walker_moving" (the rest: the controller's own)."""
+    from ...perception.types import wrap_angle
+
     none = {"contact_with": None, "contact_speed_mps": None, "contact_seen_s": None, "contact_class": None}
     if log.termination.value != "collision":
         return none
@@ -292,7 +294,7 @@ def classify_contact(log, fov_rad: float, mount_yaw_rad: float = 0.0, range_max_
     for k in range(max(0, len(log.time_s) - window), len(log.time_s)):
         d = np.asarray(walker.pose_at(float(log.time_s[k]))[:2]) - log.position_m[k][:2]
         bearing = math.atan2(d[1], d[0]) - float(log.yaw_rad[k]) - mount_yaw_rad
-        off = abs((bearing + math.pi) % (2.0 * math.pi) - math.pi)
+        off = abs(wrap_angle(bearing))
         seen += bool(off <= 0.5 * fov_rad + 1e-12 and math.hypot(*d) <= range_max_m)
     if speed < CONTACT_AT_REST_MPS:
         cls = "walker_at_rest"
